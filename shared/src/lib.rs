@@ -1,0 +1,19 @@
+//! FLOAT: the model, the assembly primitives and the planner of the free-floating
+//! assembly rig, shared by every process.
+//!
+//! The physics follows "Free-floating Dual-arm Robots for Space Assembly" (Ohio
+//! University) with the corrections listed in the README: counter-clockwise angles, the
+//! Jacobian of Eq. (31) with the counter-clockwise sign, Eq. (9) with `J_P'^T`, and the
+//! pickup and release maps with their third rows `(0 0 1)`.
+//!
+//! No IPC code lives in the physics modules.
+
+#![warn(missing_docs)]
+
+pub mod alloc;
+pub mod geom;
+pub mod kinematics;
+pub mod model;
+pub mod primitives;
+pub mod scenario;
+pub mod world;
