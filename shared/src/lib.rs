@@ -14,6 +14,8 @@ pub mod alloc;
 pub mod geom;
 pub mod kinematics;
 pub mod model;
+pub mod output;
+pub mod plan;
 pub mod primitives;
 pub mod scenario;
 pub mod world;

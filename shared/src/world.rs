@@ -15,12 +15,15 @@ use crate::model::{ArmId, MassProps, Model, TableId};
 /// Where a workpiece is.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Holder {
-    /// Resting in a slot of a table: its frame is on the slot frame.
+    /// Resting in a slot of a table.
     Slot {
         /// The table.
         table: TableId,
         /// Slot index.
         slot: usize,
+        /// The workpiece frame in the table frame: the slot's pose, or where a release
+        /// within the docking tolerance left it.
+        rel: Pose,
     },
     /// Held by a gripper; `rel` is the workpiece frame in the link-3 frame.
     Gripper {
@@ -173,7 +176,11 @@ impl World {
         let holders = s
             .initial_slots
             .iter()
-            .map(|&(table, slot)| Holder::Slot { table, slot })
+            .map(|&(table, slot)| Holder::Slot {
+                table,
+                slot,
+                rel: m.table(table).slots[slot].pose,
+            })
             .collect();
         let mut w = World {
             robot: RobotState {
@@ -233,8 +240,7 @@ impl World {
     /// a held part, the table frame for a resting one).
     pub fn pose_in_owner(&self, model: &Model, w: usize) -> Pose {
         match self.holders[w] {
-            Holder::Slot { table, slot } => model.table(table).slots[slot].pose,
-            Holder::Gripper { rel, .. } => rel,
+            Holder::Slot { rel, .. } | Holder::Gripper { rel, .. } => rel,
             Holder::Joined { to, rel } => self.pose_in_owner(model, to).compose(&rel),
         }
     }
