@@ -17,7 +17,7 @@ use crate::kinematics::{self, RobotInertia, NJ};
 use crate::model::{ArmId, Model, TableId};
 use crate::primitives::{dock_maps, gauss3, Cubic, Inertial, JointPath};
 use crate::scenario::{OnInfeasible, Scenario, Settings, Step};
-use crate::world::{Dock, Holder, Owner, SystemState, World};
+use crate::world::{BodyState, Dock, Holder, Owner, SystemState, World};
 
 /// An error that stops the plan, naming the step.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -142,6 +142,21 @@ pub struct NodeReport {
     pub duration: (f64, f64),
 }
 
+/// The bodies just before and just after an impulsive event (for checks of the maps).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Impulse {
+    /// Time (s).
+    pub t: f64,
+    /// Step index.
+    pub step: usize,
+    /// `dock`, `pickup`, `release` or `join`.
+    pub kind: &'static str,
+    /// All bodies before, in the order of [`crate::world::body_names`].
+    pub before: Vec<BodyState>,
+    /// All bodies after.
+    pub after: Vec<BodyState>,
+}
+
 /// One line of progress per step.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StepReport {
@@ -170,6 +185,8 @@ pub struct Plan {
     pub nodes: Vec<NodeReport>,
     /// Progress lines.
     pub reports: Vec<StepReport>,
+    /// Bodies before and after each impulsive event.
+    pub impulses: Vec<Impulse>,
     /// End time (s).
     pub t_end: f64,
 }
@@ -330,6 +347,7 @@ struct Planner<'a> {
     segments: Vec<Segment>,
     events: Vec<Event>,
     nodes: Vec<NodeReport>,
+    impulses: Vec<Impulse>,
 }
 
 /// Runs a scenario. `progress` is called once per step.
@@ -345,6 +363,7 @@ pub fn run(scenario: &Scenario, progress: &mut dyn FnMut(&StepReport)) -> Result
         segments: Vec::new(),
         events: Vec::new(),
         nodes: Vec::new(),
+        impulses: Vec::new(),
     };
     p.check_on_granite(&p.world.clone(), 0.0)?;
     let mut reports = Vec::new();
@@ -372,6 +391,7 @@ pub fn run(scenario: &Scenario, progress: &mut dyn FnMut(&StepReport)) -> Result
         events: p.events,
         nodes: p.nodes,
         reports,
+        impulses: p.impulses,
         t_end: p.t,
     })
 }
@@ -404,6 +424,20 @@ impl<'a> Planner<'a> {
             event,
             node,
             rates: [s.rs.rates(), s.ms.rates(), s.as_.rates()],
+        });
+    }
+
+    /// Records the bodies around an impulsive change made by `f`.
+    fn impulse(&mut self, kind: &'static str, f: impl FnOnce(&mut Self)) {
+        let before = self.world.bodies(self.model);
+        f(self);
+        let after = self.world.bodies(self.model);
+        self.impulses.push(Impulse {
+            t: self.t,
+            step: self.step,
+            kind,
+            before,
+            after,
         });
     }
 
@@ -665,10 +699,12 @@ impl<'a> Planner<'a> {
         let frames = self.world.robot_frames(m);
         let (px, _) = self.world.workpiece_frame(m, x, &frames);
         let (py, _) = self.world.workpiece_frame(m, y, &frames);
-        self.world.holders[x] = Holder::Joined {
-            to: y,
-            rel: py.inverse().compose(&px),
-        };
+        self.impulse("join", |p| {
+            p.world.holders[x] = Holder::Joined {
+                to: y,
+                rel: py.inverse().compose(&px),
+            }
+        });
         self.event("join", None);
         Ok(())
     }
@@ -786,13 +822,15 @@ impl<'a> Planner<'a> {
             .map_err(|e| self.err(e.to_string()))?;
         self.event("dock-", node);
         let (ts1, rs1) = maps.apply(v3(ts.rates()), v3(s.rs.rates()));
-        self.world.set_rs_rates(self.model, tw(rs1));
-        self.world.set_table_rates(self.model, table, tw(ts1));
-        self.world.dock = Some(Dock {
-            table,
-            arm,
-            part,
-            slot,
+        self.impulse("dock", |p| {
+            p.world.set_rs_rates(p.model, tw(rs1));
+            p.world.set_table_rates(p.model, table, tw(ts1));
+            p.world.dock = Some(Dock {
+                table,
+                arm,
+                part,
+                slot,
+            });
         });
         self.event("dock+", None);
         Ok(())
@@ -818,11 +856,13 @@ impl<'a> Planner<'a> {
         let frames = self.world.robot_frames(m);
         let (pw, _) = self.world.workpiece_frame(m, w, &frames);
         let link3 = frames[3 + 3 * d.arm.index()].0;
-        self.world.holders[w] = Holder::Gripper {
-            arm: d.arm,
-            rel: link3.inverse().compose(&pw),
-        };
-        self.world.dock = None;
+        self.impulse("pickup", |p| {
+            p.world.holders[w] = Holder::Gripper {
+                arm: d.arm,
+                rel: link3.inverse().compose(&pw),
+            };
+            p.world.dock = None;
+        });
         self.event("pickup+", nodes.map(|n| n.1));
         Ok(())
     }
@@ -851,21 +891,23 @@ impl<'a> Planner<'a> {
             .map(|&i| self.world.workpiece_frame(m, i, &frames).0)
             .collect();
         let pw = poses[members.iter().position(|&i| i == w).unwrap_or(0)];
-        for (&i, pose) in members.iter().zip(poses.iter()) {
-            self.world.holders[i] = if i == w {
-                Holder::Slot {
-                    table: d.table,
-                    slot,
-                    rel: table_pose.inverse().compose(pose),
-                }
-            } else {
-                Holder::Joined {
-                    to: w,
-                    rel: pw.inverse().compose(pose),
-                }
-            };
-        }
-        self.world.dock = None;
+        self.impulse("release", |p| {
+            for (&i, pose) in members.iter().zip(poses.iter()) {
+                p.world.holders[i] = if i == w {
+                    Holder::Slot {
+                        table: d.table,
+                        slot,
+                        rel: table_pose.inverse().compose(pose),
+                    }
+                } else {
+                    Holder::Joined {
+                        to: w,
+                        rel: pw.inverse().compose(pose),
+                    }
+                };
+            }
+            p.world.dock = None;
+        });
         self.event("release+", nodes.map(|n| n.1));
         Ok(())
     }

@@ -1,1 +1,217 @@
-fn main() {}
+//! `float`: the user's entry point to the FLOAT rig.
+//!
+//! Exit codes: 0 success, 1 runtime failure, 2 bad input (scenario, config or an
+//! impossible sequence).
+
+use std::path::{Path, PathBuf};
+use std::process::ExitCode;
+use std::time::Instant;
+
+use clap::{Parser, Subcommand};
+use float_shared::plan::{self, NodeReport, StepReport};
+use float_shared::scenario::Scenario;
+
+#[derive(Parser)]
+#[command(
+    name = "float",
+    version,
+    about = "FLOAT rig: plan, run and study free-floating assemblies"
+)]
+struct Cli {
+    #[command(subcommand)]
+    cmd: Cmd,
+}
+
+#[derive(Subcommand)]
+enum Cmd {
+    /// Run a scenario offline with the paper's analytical primitives and write its record.
+    Plan {
+        /// Scenario file (TOML). Default: the built-in L assembly (config/l_assembly.toml).
+        scenario: Option<PathBuf>,
+        /// Output folder (replaced if it exists).
+        #[arg(long, default_value = "out/l_assembly")]
+        out: PathBuf,
+        /// Output time step (s). Default: the scenario's settings.output_step.
+        #[arg(long)]
+        dt: Option<f64>,
+        /// Also draw the plots (as `float plot` does).
+        #[arg(long)]
+        plot: bool,
+    },
+    /// Draw the plots of an output folder (SVG and PNG).
+    Plot {
+        /// Folder written by `float plan`.
+        dir: PathBuf,
+    },
+}
+
+/// A failure with its exit code.
+struct Failure {
+    code: u8,
+    msg: String,
+}
+
+fn bad_input(msg: impl ToString) -> Failure {
+    Failure {
+        code: 2,
+        msg: msg.to_string(),
+    }
+}
+
+fn runtime(msg: impl ToString) -> Failure {
+    Failure {
+        code: 1,
+        msg: msg.to_string(),
+    }
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let r = match cli.cmd {
+        Cmd::Plan {
+            scenario,
+            out,
+            dt,
+            plot,
+        } => cmd_plan(scenario.as_deref(), &out, dt, plot),
+        Cmd::Plot { dir } => float_processes::plot::plot(&dir)
+            .map(|files| {
+                for f in files {
+                    println!("wrote {}", f.display());
+                }
+            })
+            .map_err(|e| runtime(format!("{e:#}"))),
+    };
+    match r {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(f) => {
+            eprintln!("error: {}", f.msg);
+            ExitCode::from(f.code)
+        }
+    }
+}
+
+fn print_step(r: &StepReport) {
+    println!(
+        "[{:>2}/{}] {:<4} t {:>8.2} -> {:>8.2} s  {}",
+        r.step + 1,
+        r.of,
+        r.primitive,
+        r.t.0,
+        r.t.1,
+        r.summary
+    );
+}
+
+fn print_nodes(n: &NodeReport) {
+    let sys = n.table.system_name();
+    println!(
+        "\nstep {} {}: node rates (vx m/s, vy m/s, omega deg/s); propulsion {:.2} s (requested {:.2} s)",
+        n.step + 1,
+        n.primitive,
+        n.duration.1,
+        n.duration.0
+    );
+    println!("  node  {:>9}  {:>31}  {:>31}", "t [s]", "RS", sys);
+    for (i, (t, rs, ts)) in n.nodes.iter().enumerate() {
+        println!(
+            "  {:>4}  {:>9.3}  {:>9.5} {:>9.5} {:>9.4}  {:>9.5} {:>9.5} {:>9.4}",
+            i + 1,
+            t,
+            rs[0],
+            rs[1],
+            rs[2].to_degrees(),
+            ts[0],
+            ts[1],
+            ts[2].to_degrees()
+        );
+    }
+    println!(
+        "  want  {:>9}  {:>31}  {:>9.5} {:>9.5} {:>9.4}",
+        "",
+        "",
+        n.desired[0],
+        n.desired[1],
+        n.desired[2].to_degrees()
+    );
+}
+
+fn load(scenario: Option<&Path>) -> Result<Scenario, Failure> {
+    match scenario {
+        Some(p) => Scenario::from_file(p).map_err(bad_input),
+        None => Scenario::default_l_assembly().map_err(bad_input),
+    }
+}
+
+fn cmd_plan(
+    scenario: Option<&Path>,
+    out: &Path,
+    dt: Option<f64>,
+    plot: bool,
+) -> Result<(), Failure> {
+    let sc = load(scenario)?;
+    let dt = dt.unwrap_or(sc.settings.output_step);
+    if !dt.is_finite() || dt <= 0.0 {
+        return Err(bad_input(format!("--dt must be finite and > 0 (got {dt})")));
+    }
+    println!(
+        "float plan: scenario \"{}\" ({} steps), integration step {} s, output step {} s",
+        sc.name,
+        sc.steps.len(),
+        sc.settings.integration_step,
+        dt
+    );
+    let t0 = Instant::now();
+    let plan = plan::run(&sc, &mut print_step).map_err(|e| {
+        bad_input(format!(
+            "{}: {e}",
+            scenario
+                .map(|p| p.display().to_string())
+                .unwrap_or_else(|| "config/l_assembly.toml".into())
+        ))
+    })?;
+    let t_plan = t0.elapsed();
+    for n in &plan.nodes {
+        print_nodes(n);
+    }
+    // Write into a temporary folder beside the target, then rename: a folder named `out`
+    // is complete or absent.
+    let parent = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(parent).map_err(|e| runtime(format!("{}: {e}", parent.display())))?;
+    let name = out
+        .file_name()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    let tmp = parent.join(format!(".{name}.tmp-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&tmp);
+    std::fs::create_dir_all(&tmp).map_err(|e| runtime(format!("{}: {e}", tmp.display())))?;
+    let t1 = Instant::now();
+    let written = float_shared::output::write_all(&plan, &tmp, dt).and_then(|_| {
+        if out.exists() {
+            std::fs::remove_dir_all(out)?;
+        }
+        std::fs::rename(&tmp, out)
+    });
+    if let Err(e) = written {
+        let _ = std::fs::remove_dir_all(&tmp);
+        return Err(runtime(format!("writing {}: {e}", out.display())));
+    }
+    let t_write = t1.elapsed();
+    println!(
+        "\nassembly of {:.2} s simulated; planned in {:.1} ms, record written in {:.1} ms to {}",
+        plan.t_end,
+        t_plan.as_secs_f64() * 1e3,
+        t_write.as_secs_f64() * 1e3,
+        out.display()
+    );
+    if plot {
+        let files = float_processes::plot::plot(out).map_err(|e| runtime(format!("{e:#}")))?;
+        for f in files {
+            println!("wrote {}", f.display());
+        }
+    }
+    Ok(())
+}
