@@ -238,7 +238,7 @@ impl Segment {
             Motion::Propel(p) => {
                 let al = p
                     .allocation(model, t - self.t0)
-                    .unwrap_or_else(|_| Allocation {
+                    .unwrap_or(Allocation {
                         force: [DVec2::ZERO; 2],
                         nozzles: [[0.0; 4]; 2],
                         total: 0.0,
@@ -330,6 +330,9 @@ fn v3(a: [f64; 3]) -> Vector3<f64> {
 fn tw(a: Vector3<f64>) -> Twist {
     Twist::new(a[0], a[1], a[2])
 }
+
+/// The end state of a propulsion of a given duration: `X_RS` and its rates.
+type PropulsionTarget = Result<(Pose, [f64; 3]), PlanError>;
 
 /// Where a docking must put the robot: the base pose, and the contact point.
 struct DockPose {
@@ -681,9 +684,9 @@ impl<'a> Planner<'a> {
             .feature(yf)
             .ok_or_else(|| self.err(format!("no feature {yf}")))?;
         let links = kinematics::link_frames(&m.robot, &self.world.robot.q);
-        let y_in_f0 = links[3 * ay.index() + 2].compose(&self.world.pose_in_owner(m, y));
+        let y_in_f0 = links[3 * ay.index() + 2].compose(&self.world.pose_in_owner(y));
         let x_in_f0 = y_in_f0.compose(&fy.pose).compose(&fx.pose.inverse());
-        let link3 = x_in_f0.compose(&self.world.pose_in_owner(m, x).inverse());
+        let link3 = x_in_f0.compose(&self.world.pose_in_owner(x).inverse());
         let grip = link3.compose(&m.robot.arm(ax).gripper);
         let j = 3 * ax.index();
         let q = self.world.robot.q;
@@ -697,8 +700,8 @@ impl<'a> Planner<'a> {
     fn join(&mut self, x: usize, y: usize) -> Result<(), PlanError> {
         let m = self.model;
         let frames = self.world.robot_frames(m);
-        let (px, _) = self.world.workpiece_frame(m, x, &frames);
-        let (py, _) = self.world.workpiece_frame(m, y, &frames);
+        let (px, _) = self.world.workpiece_frame(x, &frames);
+        let (py, _) = self.world.workpiece_frame(y, &frames);
         self.impulse("join", |p| {
             p.world.holders[x] = Holder::Joined {
                 to: y,
@@ -756,7 +759,7 @@ impl<'a> Planner<'a> {
                     )));
                 }
                 let grasp = table_pose_at(table)
-                    .compose(&self.world.pose_in_owner(m, w))
+                    .compose(&self.world.pose_in_owner(w))
                     .compose(&m.workpieces[w].grasp);
                 let grip_in_f0 = kinematics::gripper_in_base(&m.robot, &links, arm);
                 Ok((
@@ -791,7 +794,7 @@ impl<'a> Planner<'a> {
                 }
                 let target = table_pose_at(table).compose(&m.table(table).slots[k].pose);
                 let part_in_f0 =
-                    links[3 * arm.index() + 2].compose(&self.world.pose_in_owner(m, w));
+                    links[3 * arm.index() + 2].compose(&self.world.pose_in_owner(w));
                 Ok((
                     table,
                     arm,
@@ -854,7 +857,7 @@ impl<'a> Planner<'a> {
         }
         self.event("pickup-", nodes.map(|n| n.0));
         let frames = self.world.robot_frames(m);
-        let (pw, _) = self.world.workpiece_frame(m, w, &frames);
+        let (pw, _) = self.world.workpiece_frame(w, &frames);
         let link3 = frames[3 + 3 * d.arm.index()].0;
         self.impulse("pickup", |p| {
             p.world.holders[w] = Holder::Gripper {
@@ -888,7 +891,7 @@ impl<'a> Planner<'a> {
         let table_pose = self.world.tables[d.table.index()].pose;
         let poses: Vec<Pose> = members
             .iter()
-            .map(|&i| self.world.workpiece_frame(m, i, &frames).0)
+            .map(|&i| self.world.workpiece_frame(i, &frames).0)
             .collect();
         let pw = poses[members.iter().position(|&i| i == w).unwrap_or(0)];
         self.impulse("release", |p| {
@@ -918,14 +921,14 @@ impl<'a> Planner<'a> {
     fn propel(
         &mut self,
         req: f64,
-        target: &mut dyn FnMut(&Self, f64) -> Result<(Pose, [f64; 3]), PlanError>,
+        target: &mut dyn FnMut(&Self, f64) -> PropulsionTarget,
     ) -> Result<(f64, f64), PlanError> {
         let rs = self.world.rs(self.model);
         let ri = self.world.robot_inertia(self.model);
         let posture = kinematics::posture(&self.model.robot, &ri, &self.world.robot.q);
         let build = |pl: &Self,
                      t: f64,
-                     target: &mut dyn FnMut(&Self, f64) -> Result<(Pose, [f64; 3]), PlanError>|
+                     target: &mut dyn FnMut(&Self, f64) -> PropulsionTarget|
          -> Result<Propulsion, PlanError> {
             let (to, rates) = target(pl, t)?;
             // Take the short way round to the target orientation.
@@ -967,11 +970,7 @@ impl<'a> Planner<'a> {
                 let mut hi = req;
                 let ok = |pl: &Self,
                           t: f64,
-                          target: &mut dyn FnMut(
-                    &Self,
-                    f64,
-                )
-                    -> Result<(Pose, [f64; 3]), PlanError>|
+                          target: &mut dyn FnMut(&Self, f64) -> PropulsionTarget|
                  -> Result<bool, PlanError> {
                     let p = build(pl, t, target)?;
                     Ok(feasible(pl, &p, t, coarse).is_ok() && feasible(pl, &p, t, fine).is_ok())
@@ -1047,7 +1046,7 @@ impl<'a> Planner<'a> {
             let mut mw = 0.0;
             let mut cw = DVec2::ZERO;
             for &i in &moving {
-                let (pose, _) = rs_at.workpiece_frame(m, i, &frames);
+                let (pose, _) = rs_at.workpiece_frame(i, &frames);
                 mw += m.workpieces[i].mass;
                 cw += pose.p * m.workpieces[i].mass;
             }

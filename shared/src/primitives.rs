@@ -87,6 +87,9 @@ impl DockMaps {
     }
 }
 
+/// Three 3x3 rate maps, in the order the paper numbers them.
+pub type RateMaps = (Matrix3<f64>, Matrix3<f64>, Matrix3<f64>);
+
 /// Pickup maps (Eqs. 17 and 21, corrected): `rs_after = A1p rs_before + A2p ts_before` and
 /// `ts_after = A3p ts_before`, for workpiece `w` moving from the table system `ts` to `rs`
 /// while the two are docked. `A2p` uses the vector from the table's centre of mass to the
@@ -95,7 +98,7 @@ pub fn pickup_maps(
     rs: &Inertial,
     ts: &Inertial,
     w: &Inertial,
-) -> Result<(Matrix3<f64>, Matrix3<f64>, Matrix3<f64>), MapError> {
+) -> Result<RateMaps, MapError> {
     if ts.mass - w.mass <= 0.0 {
         return Err(MapError::NoMass);
     }
@@ -116,7 +119,7 @@ pub fn release_maps(
     rs: &Inertial,
     ts: &Inertial,
     w: &Inertial,
-) -> Result<(Matrix3<f64>, Matrix3<f64>, Matrix3<f64>), MapError> {
+) -> Result<RateMaps, MapError> {
     if rs.mass - w.mass <= 0.0 {
         return Err(MapError::NoMass);
     }

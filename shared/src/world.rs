@@ -238,10 +238,10 @@ impl World {
 
     /// The pose of a workpiece's frame relative to its owner's frame (the link-3 frame for
     /// a held part, the table frame for a resting one).
-    pub fn pose_in_owner(&self, model: &Model, w: usize) -> Pose {
+    pub fn pose_in_owner(&self, w: usize) -> Pose {
         match self.holders[w] {
             Holder::Slot { rel, .. } | Holder::Gripper { rel, .. } => rel,
-            Holder::Joined { to, rel } => self.pose_in_owner(model, to).compose(&rel),
+            Holder::Joined { to, rel } => self.pose_in_owner(to).compose(&rel),
         }
     }
 
@@ -250,7 +250,7 @@ impl World {
         let mut ri = RobotInertia::bare(&model.robot);
         for (i, wm) in model.workpieces.iter().enumerate() {
             if let Owner::Robot(arm) = self.owner(i) {
-                let rel = self.pose_in_owner(model, i);
+                let rel = self.pose_in_owner(i);
                 let b = 3 + 3 * arm.index();
                 ri.bodies[b] = ri.bodies[b].combine(&wm.mass_props().transformed(&rel));
             }
@@ -264,7 +264,7 @@ impl World {
         let mut mp = model.table(t).mass_props();
         for (i, wm) in model.workpieces.iter().enumerate() {
             if self.owner(i) == Owner::Table(t) {
-                let rel = self.pose_in_owner(model, i);
+                let rel = self.pose_in_owner(i);
                 mp = mp.combine(&wm.mass_props().transformed(&rel));
             }
         }
@@ -280,11 +280,10 @@ impl World {
     /// The frame (pose in F, twist at its origin) of a workpiece.
     pub fn workpiece_frame(
         &self,
-        model: &Model,
         w: usize,
         robot: &[(Pose, Twist); NB],
     ) -> (Pose, Twist) {
-        let rel = self.pose_in_owner(model, w);
+        let rel = self.pose_in_owner(w);
         let (owner_pose, owner_twist) = match self.owner(w) {
             Owner::Table(t) => (self.tables[t.index()].pose, self.tables[t.index()].twist),
             Owner::Robot(arm) => robot[3 + 3 * arm.index()],
@@ -311,8 +310,8 @@ impl World {
                 omega: twist.omega,
             }
         };
-        for b in 0..NB {
-            out.push(body(&bare.bodies[b], robot[b]));
+        for (mp, frame) in bare.bodies.iter().zip(robot) {
+            out.push(body(mp, frame));
         }
         for t in TableId::BOTH {
             let ts = &self.tables[t.index()];
@@ -321,7 +320,7 @@ impl World {
         for (i, wm) in model.workpieces.iter().enumerate() {
             out.push(body(
                 &wm.mass_props(),
-                self.workpiece_frame(model, i, &robot),
+                self.workpiece_frame(i, &robot),
             ));
         }
         out
