@@ -1,0 +1,2 @@
+//! The `float` command line and the rig's processes.
+pub mod plot;
