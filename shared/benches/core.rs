@@ -45,8 +45,16 @@ fn benches(c: &mut Criterion) {
     };
     c.bench_function("docking_map", |b| {
         b.iter(|| {
-            let m = dock_maps(black_box(&rs), black_box(&ms), black_box(DVec2::new(1.1, 1.25))).unwrap();
-            black_box(m.apply(Vector3::new(0.001, 0.0, 0.0), Vector3::new(0.01, 0.02, 0.03)))
+            let m = dock_maps(
+                black_box(&rs),
+                black_box(&ms),
+                black_box(DVec2::new(1.1, 1.25)),
+            )
+            .unwrap();
+            black_box(m.apply(
+                Vector3::new(0.001, 0.0, 0.0),
+                Vector3::new(0.01, 0.02, 0.03),
+            ))
         })
     });
 

@@ -236,13 +236,11 @@ impl Segment {
         ];
         match &self.motion {
             Motion::Propel(p) => {
-                let al = p
-                    .allocation(model, t - self.t0)
-                    .unwrap_or(Allocation {
-                        force: [DVec2::ZERO; 2],
-                        nozzles: [[0.0; 4]; 2],
-                        total: 0.0,
-                    });
+                let al = p.allocation(model, t - self.t0).unwrap_or(Allocation {
+                    force: [DVec2::ZERO; 2],
+                    nozzles: [[0.0; 4]; 2],
+                    total: 0.0,
+                });
                 Thrust {
                     force: [
                         rotate(base.theta, al.force[0]),
@@ -793,8 +791,7 @@ impl<'a> Planner<'a> {
                     return Err(self.err(format!("slot {name} of AS is taken by {}", self.wp_name(o))));
                 }
                 let target = table_pose_at(table).compose(&m.table(table).slots[k].pose);
-                let part_in_f0 =
-                    links[3 * arm.index() + 2].compose(&self.world.pose_in_owner(w));
+                let part_in_f0 = links[3 * arm.index() + 2].compose(&self.world.pose_in_owner(w));
                 Ok((
                     table,
                     arm,

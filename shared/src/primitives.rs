@@ -94,11 +94,7 @@ pub type RateMaps = (Matrix3<f64>, Matrix3<f64>, Matrix3<f64>);
 /// `ts_after = A3p ts_before`, for workpiece `w` moving from the table system `ts` to `rs`
 /// while the two are docked. `A2p` uses the vector from the table's centre of mass to the
 /// workpiece's (the velocity Jacobian of `C_Wi` on the table, whose rates it multiplies).
-pub fn pickup_maps(
-    rs: &Inertial,
-    ts: &Inertial,
-    w: &Inertial,
-) -> Result<RateMaps, MapError> {
+pub fn pickup_maps(rs: &Inertial, ts: &Inertial, w: &Inertial) -> Result<RateMaps, MapError> {
     if ts.mass - w.mass <= 0.0 {
         return Err(MapError::NoMass);
     }
@@ -115,11 +111,7 @@ pub fn pickup_maps(
 /// `ts_after = A2r ts_before + A3r rs_before`, for workpiece `w` moving from `rs` to the
 /// table system `ts` while the two are docked. `A3r` uses the vector from RS's centre of
 /// mass to the workpiece's (it multiplies the RS rates).
-pub fn release_maps(
-    rs: &Inertial,
-    ts: &Inertial,
-    w: &Inertial,
-) -> Result<RateMaps, MapError> {
+pub fn release_maps(rs: &Inertial, ts: &Inertial, w: &Inertial) -> Result<RateMaps, MapError> {
     if rs.mass - w.mass <= 0.0 {
         return Err(MapError::NoMass);
     }

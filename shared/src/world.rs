@@ -278,11 +278,7 @@ impl World {
     }
 
     /// The frame (pose in F, twist at its origin) of a workpiece.
-    pub fn workpiece_frame(
-        &self,
-        w: usize,
-        robot: &[(Pose, Twist); NB],
-    ) -> (Pose, Twist) {
+    pub fn workpiece_frame(&self, w: usize, robot: &[(Pose, Twist); NB]) -> (Pose, Twist) {
         let rel = self.pose_in_owner(w);
         let (owner_pose, owner_twist) = match self.owner(w) {
             Owner::Table(t) => (self.tables[t.index()].pose, self.tables[t.index()].twist),
@@ -318,10 +314,7 @@ impl World {
             out.push(body(&model.table(t).mass_props(), (ts.pose, ts.twist)));
         }
         for (i, wm) in model.workpieces.iter().enumerate() {
-            out.push(body(
-                &wm.mass_props(),
-                self.workpiece_frame(i, &robot),
-            ));
+            out.push(body(&wm.mass_props(), self.workpiece_frame(i, &robot)));
         }
         out
     }
