@@ -17,5 +17,8 @@ pub mod model;
 pub mod output;
 pub mod plan;
 pub mod primitives;
+pub mod psd;
+pub mod rig;
 pub mod scenario;
+pub mod wire;
 pub mod world;

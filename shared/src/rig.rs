@@ -1,0 +1,497 @@
+//! The rig configuration (`config/rig.toml`): what stands behind the hardware boundary,
+//! the clock, the rates, and each process's parameters.
+//!
+//! Every field has a default; unknown keys are errors; [`RigConfig::validate`] collects
+//! every problem with its path.
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+use crate::psd::PsdOptics;
+
+/// How the plant's ticks are timed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Clock {
+    /// Tick k+1 only when the actuation for tick k has arrived (or a timeout passed):
+    /// deterministic, as fast as the pipeline allows. For tests.
+    #[default]
+    Lockstep,
+    /// Tick on the monotonic clock at the control rate. For the testbed and latency work.
+    Realtime,
+}
+
+/// What serves the hardware boundary.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase", tag = "source", deny_unknown_fields)]
+pub enum Boundary {
+    /// The plant emulator.
+    #[default]
+    Plant,
+    /// Play a recorded boundary log back.
+    Replay {
+        /// The log (`boundary.bin` of a run folder).
+        log: PathBuf,
+    },
+    /// Real drivers, started by the user outside `float up`: nothing is started.
+    External,
+}
+
+fn d_control() -> f64 {
+    100.0
+}
+fn d_physics() -> f64 {
+    1000.0
+}
+fn d_timeout() -> f64 {
+    2000.0
+}
+fn d_domain() -> String {
+    "float_".into()
+}
+fn d_scenario() -> PathBuf {
+    PathBuf::from("l_assembly.toml")
+}
+fn d_seed() -> u64 {
+    1
+}
+
+/// A joint servo of the motion board: PD with limits.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Servo {
+    /// Proportional gain (N m / rad). Default 20.
+    pub kp: f64,
+    /// Derivative gain (N m s / rad). Default 4.
+    pub kd: f64,
+    /// Torque limit (N m). Default 5.
+    pub max_torque: f64,
+    /// Rate limit (rad/s). Default 1.5.
+    pub max_rate: f64,
+}
+
+impl Default for Servo {
+    fn default() -> Self {
+        Self {
+            kp: 20.0,
+            kd: 4.0,
+            max_torque: 5.0,
+            max_rate: 1.5,
+        }
+    }
+}
+
+/// Plant emulator parameters.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct PlantConfig {
+    /// Air-bearing drag: linear damping of every unit's velocity (1/s). Default 0.
+    pub drag: f64,
+    /// Tilt of the granite surface `[about x, about y]` (`tilt_deg`). Default 0.
+    pub tilt_deg: [f64; 2],
+    /// Valve opening delay (ms). Default 3.
+    pub valve_open_ms: f64,
+    /// Valve closing delay (ms). Default 2.
+    pub valve_close_ms: f64,
+    /// Latch capture distance (m). Default 0.004.
+    pub latch_tolerance: f64,
+    /// Latch capture angle (`latch_angle_deg`). Default 3.
+    pub latch_angle_deg: f64,
+    /// Time for a prismatic joint to lower or lift (s). Default 0.3.
+    pub prismatic_s: f64,
+    /// Encoder counts per joint revolution. Default 40000.
+    pub encoder_counts: f64,
+    /// Joint servos.
+    pub servo: Servo,
+    /// PSD optics and electronics.
+    pub psd: PsdOptics,
+}
+
+impl Default for PlantConfig {
+    fn default() -> Self {
+        Self {
+            drag: 0.0,
+            tilt_deg: [0.0, 0.0],
+            valve_open_ms: 3.0,
+            valve_close_ms: 2.0,
+            latch_tolerance: 0.004,
+            latch_angle_deg: 3.0,
+            prismatic_s: 0.3,
+            encoder_counts: 40000.0,
+            servo: Servo::default(),
+            psd: PsdOptics::default(),
+        }
+    }
+}
+
+/// PSD acquisition parameters.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct PsdConfig {
+    /// Calibration file, relative to the rig file. Default `psd_calibration.toml`.
+    pub calibration: PathBuf,
+}
+
+impl Default for PsdConfig {
+    fn default() -> Self {
+        Self {
+            calibration: PathBuf::from("psd_calibration.toml"),
+        }
+    }
+}
+
+/// Estimator parameters.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct EstimatorConfig {
+    /// Process noise of accelerations not explained by the known thrust (m/s^2 / sqrt(Hz)).
+    pub accel_noise: f64,
+    /// Process noise of angular accelerations (rad/s^2 / sqrt(Hz)).
+    pub angular_noise: f64,
+    /// A bulb farther than this many standard deviations from its prediction is an
+    /// outlier. Default 6.
+    pub outlier_sigma: f64,
+    /// Bulb data older than this is stale (ms). Default 100.
+    pub max_age_ms: f64,
+}
+
+impl Default for EstimatorConfig {
+    fn default() -> Self {
+        Self {
+            accel_noise: 0.002,
+            angular_noise: 0.01,
+            outlier_sigma: 6.0,
+            max_age_ms: 100.0,
+        }
+    }
+}
+
+/// Supervisor parameters.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct SupervisorConfig {
+    /// Position feedback natural frequency of the propulsion tracking (rad/s). Default 0.8.
+    pub wn: f64,
+    /// Damping ratio of the tracking. Default 1.
+    pub zeta: f64,
+    /// An estimate older than this is stale: hold (ms). Default 100.
+    pub max_age_ms: f64,
+    /// An estimate with a position standard deviation above this is too uncertain (m).
+    pub max_sigma: f64,
+}
+
+impl Default for SupervisorConfig {
+    fn default() -> Self {
+        Self {
+            wn: 0.8,
+            zeta: 1.0,
+            max_age_ms: 100.0,
+            max_sigma: 0.01,
+        }
+    }
+}
+
+/// Valve modulation.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum Modulation {
+    /// Pulse-width modulation with a minimum on-time, error carried to the next period.
+    #[default]
+    Pwm,
+    /// Pulse-width pulse-frequency (Schmitt trigger on the filtered demand).
+    Pwpf,
+}
+
+/// Actuator parameters.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct ActuatorConfig {
+    /// Modulation scheme. Default `pwm`.
+    pub modulation: Modulation,
+    /// Shortest valve opening (ms). Default 2.
+    pub min_on_ms: f64,
+    /// No fresh command within this many control periods: all valves closed, joints held.
+    /// Default 2.
+    pub watchdog_periods: u32,
+}
+
+impl Default for ActuatorConfig {
+    fn default() -> Self {
+        Self {
+            modulation: Modulation::Pwm,
+            min_on_ms: 2.0,
+            watchdog_periods: 2,
+        }
+    }
+}
+
+/// What `float up` does when a process dies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Policy {
+    /// Start it again.
+    Restart,
+    /// Stop the run safely (valves closed first).
+    Stop,
+}
+
+/// Per-process launch settings.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ProcessConfig {
+    /// What to do when it dies.
+    pub policy: Policy,
+}
+
+/// Launch settings of the process set.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Processes {
+    /// The plant (or replay source).
+    pub plant: ProcessConfig,
+    /// PSD acquisition.
+    pub psd: ProcessConfig,
+    /// Estimator.
+    pub estimator: ProcessConfig,
+    /// Supervisor.
+    pub supervisor: ProcessConfig,
+    /// Actuator.
+    pub actuator: ProcessConfig,
+}
+
+impl Default for Processes {
+    fn default() -> Self {
+        let stop = ProcessConfig {
+            policy: Policy::Stop,
+        };
+        let restart = ProcessConfig {
+            policy: Policy::Restart,
+        };
+        Self {
+            plant: stop.clone(),
+            psd: restart.clone(),
+            estimator: restart,
+            supervisor: stop.clone(),
+            actuator: stop,
+        }
+    }
+}
+
+/// The rig configuration.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RigConfig {
+    /// Scenario file, relative to the rig file. Default `l_assembly.toml`.
+    #[serde(default = "d_scenario")]
+    pub scenario: PathBuf,
+    /// iceoryx2 domain: the prefix of every shared-memory resource. Default `float_`.
+    #[serde(default = "d_domain")]
+    pub domain: String,
+    /// Clock mode. Default `lockstep`.
+    #[serde(default)]
+    pub clock: Clock,
+    /// Seed of every random number (sensor noise). Default 1.
+    #[serde(default = "d_seed")]
+    pub seed: u64,
+    /// Hardware tick rate: PSD, encoders, control (Hz). Default 100.
+    #[serde(default = "d_control")]
+    pub control_rate_hz: f64,
+    /// Plant integration rate (Hz), a multiple of the control rate. Default 1000.
+    #[serde(default = "d_physics")]
+    pub physics_rate_hz: f64,
+    /// Lockstep: advance anyway when the actuation has not come after this (ms).
+    #[serde(default = "d_timeout")]
+    pub lockstep_timeout_ms: f64,
+    /// What stands behind the hardware boundary.
+    #[serde(default)]
+    pub boundary: Boundary,
+    /// Plant emulator.
+    #[serde(default)]
+    pub plant: PlantConfig,
+    /// PSD acquisition.
+    #[serde(default)]
+    pub psd: PsdConfig,
+    /// Estimator.
+    #[serde(default)]
+    pub estimator: EstimatorConfig,
+    /// Supervisor.
+    #[serde(default)]
+    pub supervisor: SupervisorConfig,
+    /// Actuator.
+    #[serde(default)]
+    pub actuator: ActuatorConfig,
+    /// Launch settings.
+    #[serde(default)]
+    pub processes: Processes,
+    /// The folder the rig file is in (set when loaded), to resolve relative paths.
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+}
+
+impl RigConfig {
+    /// Reads and validates a rig file. Errors are `file: path: message` lines.
+    pub fn from_file(path: &Path) -> Result<Self, String> {
+        let file = path.display().to_string();
+        let text =
+            std::fs::read_to_string(path).map_err(|e| format!("{file}: cannot read: {e}"))?;
+        let mut cfg: RigConfig =
+            toml::from_str(&text).map_err(|e| format!("{file}: {}", e.to_string().trim_end()))?;
+        cfg.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        let problems = cfg.validate();
+        if !problems.is_empty() {
+            return Err(problems
+                .iter()
+                .map(|p| format!("{file}: {p}"))
+                .collect::<Vec<_>>()
+                .join("\n"));
+        }
+        Ok(cfg)
+    }
+
+    /// A path of the config, resolved against the rig file's folder.
+    pub fn resolve(&self, p: &Path) -> PathBuf {
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            self.base_dir.join(p)
+        }
+    }
+
+    /// Physics steps per control tick.
+    pub fn substeps(&self) -> usize {
+        (self.physics_rate_hz / self.control_rate_hz)
+            .round()
+            .max(1.0) as usize
+    }
+
+    /// Control period (ns).
+    pub fn period_ns(&self) -> u64 {
+        (1e9 / self.control_rate_hz).round() as u64
+    }
+
+    /// Every problem, as `path: message`.
+    pub fn validate(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        let pos = |v: f64, p: &str, out: &mut Vec<String>| {
+            if !v.is_finite() || v <= 0.0 {
+                out.push(format!("{p}: must be finite and > 0 (got {v})"));
+            }
+        };
+        let nonneg = |v: f64, p: &str, out: &mut Vec<String>| {
+            if !v.is_finite() || v < 0.0 {
+                out.push(format!("{p}: must be finite and >= 0 (got {v})"));
+            }
+        };
+        pos(self.control_rate_hz, "control_rate_hz", &mut out);
+        pos(self.physics_rate_hz, "physics_rate_hz", &mut out);
+        pos(self.lockstep_timeout_ms, "lockstep_timeout_ms", &mut out);
+        if self.control_rate_hz.is_finite()
+            && self.physics_rate_hz.is_finite()
+            && self.control_rate_hz > 0.0
+        {
+            let r = self.physics_rate_hz / self.control_rate_hz;
+            if r < 1.0 || (r - r.round()).abs() > 1e-9 {
+                out.push(format!(
+                    "physics_rate_hz: must be a whole multiple of control_rate_hz ({} / {} is not)",
+                    self.physics_rate_hz, self.control_rate_hz
+                ));
+            }
+        }
+        if self.domain.is_empty()
+            || self.domain.len() > 32
+            || !self
+                .domain
+                .chars()
+                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
+        {
+            out.push(format!(
+                "domain: 1-32 characters of [A-Za-z0-9_-] (got {:?})",
+                self.domain
+            ));
+        }
+        let p = &self.plant;
+        nonneg(p.drag, "plant.drag", &mut out);
+        for (i, t) in p.tilt_deg.iter().enumerate() {
+            if !t.is_finite() || t.abs() > 1.0 {
+                out.push(format!(
+                    "plant.tilt_deg[{i}]: must be within +-1 degree (got {t})"
+                ));
+            }
+        }
+        nonneg(p.valve_open_ms, "plant.valve_open_ms", &mut out);
+        nonneg(p.valve_close_ms, "plant.valve_close_ms", &mut out);
+        pos(p.latch_tolerance, "plant.latch_tolerance", &mut out);
+        pos(p.latch_angle_deg, "plant.latch_angle_deg", &mut out);
+        pos(p.prismatic_s, "plant.prismatic_s", &mut out);
+        pos(p.encoder_counts, "plant.encoder_counts", &mut out);
+        pos(p.servo.kp, "plant.servo.kp", &mut out);
+        nonneg(p.servo.kd, "plant.servo.kd", &mut out);
+        pos(p.servo.max_torque, "plant.servo.max_torque", &mut out);
+        pos(p.servo.max_rate, "plant.servo.max_rate", &mut out);
+        pos(p.psd.height, "plant.psd.height", &mut out);
+        pos(p.psd.focal, "plant.psd.focal", &mut out);
+        pos(p.psd.half_size, "plant.psd.half_size", &mut out);
+        pos(p.psd.gain, "plant.psd.gain", &mut out);
+        nonneg(p.psd.noise, "plant.psd.noise", &mut out);
+        nonneg(p.psd.min_sum, "plant.psd.min_sum", &mut out);
+        if !p.psd.k1.is_finite() || p.psd.k1.abs() > 0.5 {
+            out.push(format!(
+                "plant.psd.k1: must be within +-0.5 (got {})",
+                p.psd.k1
+            ));
+        }
+        let e = &self.estimator;
+        pos(e.accel_noise, "estimator.accel_noise", &mut out);
+        pos(e.angular_noise, "estimator.angular_noise", &mut out);
+        pos(e.outlier_sigma, "estimator.outlier_sigma", &mut out);
+        pos(e.max_age_ms, "estimator.max_age_ms", &mut out);
+        let s = &self.supervisor;
+        pos(s.wn, "supervisor.wn", &mut out);
+        pos(s.zeta, "supervisor.zeta", &mut out);
+        pos(s.max_age_ms, "supervisor.max_age_ms", &mut out);
+        pos(s.max_sigma, "supervisor.max_sigma", &mut out);
+        let a = &self.actuator;
+        nonneg(a.min_on_ms, "actuator.min_on_ms", &mut out);
+        if a.watchdog_periods == 0 {
+            out.push("actuator.watchdog_periods: must be >= 1".into());
+        }
+        if self.control_rate_hz.is_finite()
+            && self.control_rate_hz > 0.0
+            && a.min_on_ms * 1e-3 >= 1.0 / self.control_rate_hz
+        {
+            out.push(format!(
+                "actuator.min_on_ms: {} ms does not fit in the control period of {:.3} ms",
+                a.min_on_ms,
+                1e3 / self.control_rate_hz
+            ));
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_shipped_rig_file_is_valid() {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/rig.toml");
+        let cfg = RigConfig::from_file(&p).unwrap();
+        assert_eq!(cfg.substeps(), 10);
+        assert!(cfg.resolve(&cfg.scenario).exists());
+    }
+
+    #[test]
+    fn inconsistent_rates_are_named() {
+        let cfg: RigConfig =
+            toml::from_str("control_rate_hz = 300.0\nphysics_rate_hz = 1000.0").unwrap();
+        let p = cfg.validate();
+        assert!(p.iter().any(|m| m.starts_with("physics_rate_hz")), "{p:?}");
+    }
+
+    #[test]
+    fn unknown_keys_are_rejected() {
+        assert!(toml::from_str::<RigConfig>("[plant]\nfriction = 1").is_err());
+    }
+}

@@ -1,0 +1,404 @@
+//! Wire types of the rig: the payloads the processes exchange over iceoryx2, and the
+//! service names, in one place.
+//!
+//! Every payload is `#[repr(C)]`, fixed size, `ZeroCopySend`, with a versioned type name
+//! (a process built against another version refuses to connect instead of misreading
+//! bytes). Every payload starts with a [`Stamp`]: the sequence number and time of the
+//! hardware tick it derives from, and when it was published, so each process can tell
+//! data age, gaps and reordering, and each hop's latency can be measured.
+//!
+//! Data flows one way: hardware (plant or driver) -> PSD acquisition -> estimator ->
+//! supervisor -> actuator -> hardware. The estimator also reads the valve commands and
+//! the supervisor's status of the previous cycle (what was commanded and announced).
+
+use iceoryx2::prelude::ZeroCopySend;
+
+/// Bulbs the PSD tracks: robot 0, 1; material table 0, 1; assembly table 0, 1.
+pub const MAX_BULBS: usize = 6;
+/// Rigid bodies in the ground truth: 7 robot bodies, 2 tables, up to 8 workpieces.
+pub const MAX_BODIES: usize = 17;
+/// Nozzles: 4 per quad-thruster.
+pub const NOZZLES: usize = 8;
+/// Revolute joints.
+pub const JOINTS: usize = 6;
+
+/// Service names. The iceoryx2 domain (config prefix) separates rigs and tests.
+pub mod services {
+    /// Hardware boundary, published by the plant or a driver: raw PSD frames.
+    pub const HW_PSD: &str = "float/hw/psd";
+    /// Hardware boundary, published by the plant or a driver: encoder counts and switches.
+    pub const HW_ENCODERS: &str = "float/hw/encoders";
+    /// Hardware boundary, consumed by the plant or a driver: valve timings.
+    pub const HW_VALVES: &str = "float/hw/valves";
+    /// Hardware boundary, consumed by the plant or a driver: servo, prismatic, gripper.
+    pub const HW_SERVOS: &str = "float/hw/servos";
+    /// Bulb positions in F, from the PSD acquisition.
+    pub const BULBS: &str = "float/psd/bulbs";
+    /// State estimates.
+    pub const STATE: &str = "float/est/state";
+    /// Supervisor commands to the actuator.
+    pub const COMMAND: &str = "float/sup/command";
+    /// Supervisor status: step, primitive, progress, announced events.
+    pub const SUPERVISOR: &str = "float/sup/status";
+    /// Plant ground truth: for tests and evaluation only, never the control path.
+    pub const TRUTH: &str = "float/plant/truth";
+    /// Status of a process: `float/<process>/health`.
+    pub fn health(process: &str) -> String {
+        format!("float/{process}/health")
+    }
+    /// The event service that wakes subscribers of a data service.
+    pub fn ready(service: &str) -> String {
+        format!("{service}.ready")
+    }
+}
+
+/// The hardware tick a sample derives from, and when it was sent.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("float::Stamp::v1")]
+#[repr(C)]
+pub struct Stamp {
+    /// Sequence number of the hardware tick (starts at 0, +1 per tick).
+    pub tick: u64,
+    /// Time of that tick on the rig clock (ns): monotonic in `realtime`, simulated in
+    /// `lockstep`.
+    pub tick_ns: u64,
+    /// Monotonic time when this sample was published (ns), for hop latencies.
+    pub sent_ns: u64,
+}
+
+/// One raw PSD frame: electrode voltages per bulb. Published by the plant or a PSD driver
+/// on [`services::HW_PSD`] once per tick.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("float::PsdFrame::v1")]
+#[repr(C)]
+pub struct PsdFrame {
+    /// Tick stamp.
+    pub stamp: Stamp,
+    /// Electrode voltages `[x1, x2, y1, y2]` per bulb (V).
+    pub volts: [[f32; 4]; MAX_BULBS],
+    /// Bit per bulb: the spot was seen (on the detector, bright enough).
+    pub seen: u32,
+    /// Reserved, zero.
+    pub _pad: u32,
+}
+
+/// Encoder counts and switch states. Published by the plant or the motion board driver
+/// on [`services::HW_ENCODERS`] once per tick.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("float::EncoderFrame::v1")]
+#[repr(C)]
+pub struct EncoderFrame {
+    /// Tick stamp.
+    pub stamp: Stamp,
+    /// Joint encoder counts, `[q1A, q2A, q3A, q1B, q2B, q3B]`.
+    pub counts: [i32; JOINTS],
+    /// Prismatic joint positions per arm: 0 up, 1 down.
+    pub prismatic: [u8; 2],
+    /// Gripper states per arm: 0 open, 1 closed.
+    pub gripper: [u8; 2],
+    /// Bit per arm (A = 1, B = 2): the gripper's latch has captured its target.
+    pub latched: u8,
+    /// Reserved, zero.
+    pub _pad: [u8; 3],
+}
+
+/// Valve timings for one period: each valve opens at the start of the period for
+/// `on_ns`. Consumed by the plant or the valve driver on [`services::HW_VALVES`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
+#[type_name("float::ValveCommand::v1")]
+#[repr(C)]
+pub struct ValveCommand {
+    /// Stamp of the tick this command answers.
+    pub stamp: Stamp,
+    /// On-time of each valve from the period start (ns); 0 = closed.
+    pub on_ns: [u32; NOZZLES],
+    /// The period these timings are for (ns).
+    pub period_ns: u32,
+    /// 1 when the actuator is in its safe state (all closed, joints held).
+    pub safe: u8,
+    /// Reserved, zero.
+    pub _pad: [u8; 3],
+}
+
+/// Servo, prismatic and gripper commands. Consumed by the plant or the motion board
+/// driver on [`services::HW_SERVOS`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("float::ServoCommand::v1")]
+#[repr(C)]
+pub struct ServoCommand {
+    /// Stamp of the tick this command answers.
+    pub stamp: Stamp,
+    /// Joint position setpoints (rad).
+    pub q_set: [f64; JOINTS],
+    /// Joint rate feedforward (rad/s).
+    pub qd_ff: [f64; JOINTS],
+    /// 1: hold the joints where they are (setpoints ignored).
+    pub hold: u8,
+    /// Prismatic joints per arm: 0 up, 1 down.
+    pub prismatic: [u8; 2],
+    /// Grippers per arm: 0 open, 1 closed.
+    pub gripper: [u8; 2],
+    /// Reserved, zero.
+    pub _pad: [u8; 3],
+}
+
+/// Bulb positions on the granite table, from the PSD acquisition on [`services::BULBS`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("float::Bulbs::v1")]
+#[repr(C)]
+pub struct Bulbs {
+    /// Stamp of the PSD frame.
+    pub stamp: Stamp,
+    /// Position of each bulb in F (m).
+    pub pos: [[f64; 2]; MAX_BULBS],
+    /// Standard deviation of each position (m).
+    pub sigma: [f64; MAX_BULBS],
+    /// Bit per bulb: position valid.
+    pub valid: u32,
+    /// Reserved, zero.
+    pub _pad: u32,
+}
+
+/// The estimator's output on [`services::STATE`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("float::Estimate::v1")]
+#[repr(C)]
+pub struct Estimate {
+    /// Stamp of the newest input.
+    pub stamp: Stamp,
+    /// `X` of RS, MS, AS: `[x, y, theta]` (m, rad).
+    pub x: [[f64; 3]; 3],
+    /// Rates of RS, MS, AS (m/s, rad/s).
+    pub xd: [[f64; 3]; 3],
+    /// Variances of `[x, y, theta, vx, vy, omega]` per system.
+    pub var: [[f64; 6]; 3],
+    /// Joint angles (rad).
+    pub q: [f64; JOINTS],
+    /// Joint rates (rad/s).
+    pub qd: [f64; JOINTS],
+    /// Age of the newest bulb data per system (ns).
+    pub age_ns: [u64; 3],
+    /// Bit per system: estimate valid (RS = 1, MS = 2, AS = 4).
+    pub valid: u32,
+    /// Number of supervisor events applied (membership changes).
+    pub events_applied: u32,
+}
+
+/// Supervisor commands to the actuator on [`services::COMMAND`].
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("float::SupervisorCommand::v1")]
+#[repr(C)]
+pub struct SupervisorCommand {
+    /// Stamp of the estimate this answers.
+    pub stamp: Stamp,
+    /// Thrust demand per nozzle (N), push-only, `n1..n8` as in `nozzles.csv`.
+    pub nozzle_n: [f64; NOZZLES],
+    /// Joint position setpoints (rad).
+    pub q_set: [f64; JOINTS],
+    /// Joint rate feedforward (rad/s).
+    pub qd_ff: [f64; JOINTS],
+    /// 1: the command is valid and active; 0: hold safe (no thrust, joints held).
+    pub active: u8,
+    /// Prismatic joints per arm: 0 up, 1 down.
+    pub prismatic: [u8; 2],
+    /// Grippers per arm: 0 open, 1 closed.
+    pub gripper: [u8; 2],
+    /// Reserved, zero.
+    pub _pad: [u8; 3],
+}
+
+/// Kinds of events the supervisor announces.
+pub mod event_kind {
+    /// No event yet.
+    pub const NONE: u8 = 0;
+    /// Docking: RS and a table now move as one.
+    pub const DOCK: u8 = 1;
+    /// Pickup: a workpiece moved from a table to a gripper.
+    pub const PICKUP: u8 = 2;
+    /// Release: a workpiece (and what is joined to it) moved to a table slot.
+    pub const RELEASE: u8 = 3;
+    /// Join: a workpiece joined another; its gripper let go.
+    pub const JOIN: u8 = 4;
+}
+
+/// The supervisor's state on [`services::SUPERVISOR`].
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("float::SupervisorStatus::v1")]
+#[repr(C)]
+pub struct SupervisorStatus {
+    /// Stamp of the estimate the supervisor last acted on.
+    pub stamp: Stamp,
+    /// Current step (0-based).
+    pub step: u32,
+    /// Number of steps.
+    pub n_steps: u32,
+    /// Progress within the step, 0..1.
+    pub progress: f64,
+    /// Sequence number of the last announced event (0 = none).
+    pub event_seq: u32,
+    /// Kind of the last event ([`event_kind`]).
+    pub event_kind: u8,
+    /// Workpiece index of the last event.
+    pub event_part: u8,
+    /// Arm of the last event (0 A, 1 B).
+    pub event_arm: u8,
+    /// Table of the last event (0 MS, 1 AS).
+    pub event_table: u8,
+    /// Slot index of the last event (release), or the joined-to workpiece (join).
+    pub event_slot: u8,
+    /// 0 running, 1 holding (bad estimate), 2 done, 3 failed.
+    pub state: u8,
+    /// Primitive code: 0 S, 1 P, 2 D, 3 K, 4 R, 5 PDK, 6 PDR, 7 wait.
+    pub primitive: u8,
+    /// Reserved, zero.
+    pub _pad: u8,
+    /// Tick at which the last event happened.
+    pub event_tick: u64,
+    /// A short message (UTF-8, NUL padded).
+    pub msg: [u8; 96],
+}
+
+impl Default for SupervisorStatus {
+    fn default() -> Self {
+        Self {
+            stamp: Stamp::default(),
+            step: 0,
+            n_steps: 0,
+            progress: 0.0,
+            event_seq: 0,
+            event_kind: 0,
+            event_part: 0,
+            event_arm: 0,
+            event_table: 0,
+            event_slot: 0,
+            state: 0,
+            primitive: 0,
+            _pad: 0,
+            event_tick: 0,
+            msg: [0; 96],
+        }
+    }
+}
+
+/// Health of one process on `float/<process>/health`.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("float::Health::v1")]
+#[repr(C)]
+pub struct Health {
+    /// Stamp of the last input handled.
+    pub stamp: Stamp,
+    /// Cycles run.
+    pub cycles: u64,
+    /// Cycles that ended after their deadline.
+    pub missed_deadlines: u64,
+    /// Ticks missing in the input sequence.
+    pub gaps: u64,
+    /// Inputs older than their age limit, or out of order.
+    pub stale: u64,
+    /// Samples rejected (non-finite or out of range values).
+    pub rejected: u64,
+    /// Compute time of the last cycle (ns).
+    pub compute_ns: u64,
+    /// 0 starting, 1 ready, 2 running, 3 safe state, 4 stopped, 5 failed.
+    pub state: u8,
+    /// Reserved, zero.
+    pub _pad: [u8; 7],
+    /// A short message (UTF-8, NUL padded).
+    pub msg: [u8; 96],
+}
+
+impl Default for Health {
+    fn default() -> Self {
+        Self {
+            stamp: Stamp::default(),
+            cycles: 0,
+            missed_deadlines: 0,
+            gaps: 0,
+            stale: 0,
+            rejected: 0,
+            compute_ns: 0,
+            state: 0,
+            _pad: [0; 7],
+            msg: [0; 96],
+        }
+    }
+}
+
+/// One body of the ground truth: `[mass, inertia, x, y, theta, vx, vy, omega]`.
+pub type TruthBody = [f64; 8];
+
+/// The plant's ground truth on [`services::TRUTH`]: every body as in `bodies.csv`.
+#[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
+#[type_name("float::Truth::v1")]
+#[repr(C)]
+pub struct Truth {
+    /// Tick stamp.
+    pub stamp: Stamp,
+    /// Bodies in the order of `world::body_names`.
+    pub bodies: [TruthBody; MAX_BODIES],
+    /// Number of bodies used.
+    pub n: u32,
+    /// Bit per arm: latched.
+    pub latched: u32,
+    /// Total thrust force applied during the tick, per thruster, in F (N).
+    pub thrust: [[f64; 2]; 2],
+}
+
+impl Default for Truth {
+    fn default() -> Self {
+        Self {
+            stamp: Stamp::default(),
+            bodies: [[0.0; 8]; MAX_BODIES],
+            n: 0,
+            latched: 0,
+            thrust: [[0.0; 2]; 2],
+        }
+    }
+}
+
+/// Writes `s` into a fixed message field, truncated at a character boundary.
+pub fn set_msg(field: &mut [u8; 96], s: &str) {
+    *field = [0; 96];
+    let mut n = s.len().min(96);
+    while !s.is_char_boundary(n) {
+        n -= 1;
+    }
+    field[..n].copy_from_slice(&s.as_bytes()[..n]);
+}
+
+/// Reads a fixed message field.
+pub fn msg(field: &[u8; 96]) -> String {
+    let end = field.iter().position(|b| *b == 0).unwrap_or(96);
+    String::from_utf8_lossy(&field[..end]).into_owned()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The wire format is pinned: a size change is a version change.
+    #[test]
+    fn payload_sizes_are_pinned() {
+        use std::mem::size_of;
+        assert_eq!(size_of::<Stamp>(), 24);
+        assert_eq!(size_of::<PsdFrame>(), 24 + 96 + 8);
+        assert_eq!(size_of::<EncoderFrame>(), 24 + 24 + 8);
+        assert_eq!(size_of::<ValveCommand>(), 24 + 32 + 8);
+        assert_eq!(size_of::<ServoCommand>(), 24 + 96 + 8);
+        assert_eq!(size_of::<Bulbs>(), 24 + 96 + 48 + 8);
+        assert_eq!(size_of::<Estimate>(), 24 + 72 + 72 + 144 + 96 + 24 + 8);
+        assert_eq!(size_of::<SupervisorCommand>(), 24 + 64 + 96 + 8);
+        assert_eq!(size_of::<SupervisorStatus>(), 24 + 8 + 8 + 16 + 8 + 96);
+        assert_eq!(size_of::<Health>(), 24 + 48 + 8 + 96);
+        assert_eq!(size_of::<Truth>(), 24 + 8 * 8 * MAX_BODIES + 8 + 32);
+    }
+
+    #[test]
+    fn messages_round_trip_and_truncate() {
+        let mut f = [0u8; 96];
+        set_msg(&mut f, "step 3 of 9: PDK");
+        assert_eq!(msg(&f), "step 3 of 9: PDK");
+        set_msg(&mut f, &"é".repeat(60));
+        assert_eq!(msg(&f).chars().count(), 48);
+    }
+}
