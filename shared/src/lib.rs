@@ -11,7 +11,9 @@
 #![warn(missing_docs)]
 
 pub mod alloc;
+pub mod boundary;
 pub mod geom;
+pub mod ipc;
 pub mod kinematics;
 pub mod model;
 pub mod output;

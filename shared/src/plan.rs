@@ -187,6 +187,8 @@ pub struct Plan {
     pub reports: Vec<StepReport>,
     /// Bodies before and after each impulsive event.
     pub impulses: Vec<Impulse>,
+    /// The state at the end.
+    pub end: World,
     /// End time (s).
     pub t_end: f64,
 }
@@ -353,26 +355,48 @@ struct Planner<'a> {
 
 /// Runs a scenario. `progress` is called once per step.
 pub fn run(scenario: &Scenario, progress: &mut dyn FnMut(&StepReport)) -> Result<Plan, PlanError> {
-    let model = &scenario.model;
+    run_from(
+        &scenario.model,
+        &scenario.settings,
+        World::initial(scenario),
+        0.0,
+        &scenario.steps,
+        0,
+        progress,
+    )
+}
+
+/// Runs `steps` from the state `world` at time `t0`; step indices in messages and
+/// records start at `first`. The supervisor plans each step this way from its estimate.
+pub fn run_from(
+    model: &Model,
+    settings: &Settings,
+    world: World,
+    t0: f64,
+    steps: &[Step],
+    first: usize,
+    progress: &mut dyn FnMut(&StepReport),
+) -> Result<Plan, PlanError> {
     let mut p = Planner {
         model,
-        settings: &scenario.settings,
-        world: World::initial(scenario),
-        t: 0.0,
-        step: 0,
+        settings,
+        world,
+        t: t0,
+        step: first,
         primitive: "init",
         segments: Vec::new(),
         events: Vec::new(),
         nodes: Vec::new(),
         impulses: Vec::new(),
     };
-    p.check_on_granite(&p.world.clone(), 0.0)?;
+    p.check_on_granite(&p.world.clone(), t0)?;
     let mut reports = Vec::new();
-    let n = scenario.steps.len();
-    for (k, st) in scenario.steps.iter().enumerate() {
+    let n = first + steps.len();
+    for (i, st) in steps.iter().enumerate() {
+        let k = first + i;
         p.step = k;
         p.primitive = st.name();
-        let t0 = p.t;
+        let ts = p.t;
         p.event("start", None);
         let summary = p.run_step(st)?;
         p.event("end", None);
@@ -380,7 +404,7 @@ pub fn run(scenario: &Scenario, progress: &mut dyn FnMut(&StepReport)) -> Result
             step: k,
             of: n,
             primitive: st.name(),
-            t: (t0, p.t),
+            t: (ts, p.t),
             summary,
         };
         progress(&r);
@@ -393,6 +417,7 @@ pub fn run(scenario: &Scenario, progress: &mut dyn FnMut(&StepReport)) -> Result
         nodes: p.nodes,
         reports,
         impulses: p.impulses,
+        end: p.world,
         t_end: p.t,
     })
 }

@@ -1,0 +1,219 @@
+//! The boundary log: every sample that crossed the hardware boundary (PSD frames and
+//! encoder frames out of the hardware, valve and servo commands into it), in order, as
+//! written by the plant and played back by the replay source.
+//!
+//! Format: the 8-byte magic `FLOATBL1`, then records `kind: u8, len: u32 LE, payload`,
+//! where the payload is the `#[repr(C)]` wire type's bytes (every wire type is plain data
+//! with explicit padding, pinned by a size test). The send time `stamp.sent_ns` is zeroed
+//! in the log, so that two lockstep runs of the same scenario and seed give identical
+//! files. Reading checks every kind and length: arbitrary bytes give an error, never a
+//! panic.
+
+use std::io::{Read, Write};
+
+use crate::wire::{EncoderFrame, PsdFrame, ServoCommand, ValveCommand};
+
+/// File magic.
+pub const MAGIC: &[u8; 8] = b"FLOATBL1";
+
+/// One record of the log.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Record {
+    /// A raw PSD frame.
+    Psd(PsdFrame),
+    /// An encoder frame.
+    Encoders(EncoderFrame),
+    /// Valve timings.
+    Valves(ValveCommand),
+    /// Servo commands.
+    Servos(ServoCommand),
+}
+
+impl Record {
+    fn kind(&self) -> u8 {
+        match self {
+            Record::Psd(_) => 1,
+            Record::Encoders(_) => 2,
+            Record::Valves(_) => 3,
+            Record::Servos(_) => 4,
+        }
+    }
+
+    /// The tick the record belongs to.
+    pub fn tick(&self) -> u64 {
+        match self {
+            Record::Psd(x) => x.stamp.tick,
+            Record::Encoders(x) => x.stamp.tick,
+            Record::Valves(x) => x.stamp.tick,
+            Record::Servos(x) => x.stamp.tick,
+        }
+    }
+}
+
+/// Marker for the plain-data wire types that may be written as bytes.
+///
+/// # Safety
+/// Implementors are `#[repr(C)]`, have no implicit padding and accept every bit pattern.
+unsafe trait Plain: Copy {}
+// SAFETY: repr(C) structs of integers and floats with explicit padding fields (pinned by
+// `wire::tests::payload_sizes_are_pinned`).
+unsafe impl Plain for PsdFrame {}
+// SAFETY: as above.
+unsafe impl Plain for EncoderFrame {}
+// SAFETY: as above.
+unsafe impl Plain for ValveCommand {}
+// SAFETY: as above.
+unsafe impl Plain for ServoCommand {}
+
+fn bytes_of<T: Plain>(v: &T) -> &[u8] {
+    // SAFETY: T is plain data without padding (see `Plain`).
+    unsafe { std::slice::from_raw_parts((v as *const T).cast::<u8>(), std::mem::size_of::<T>()) }
+}
+
+fn from_bytes<T: Plain>(b: &[u8]) -> Option<T> {
+    (b.len() == std::mem::size_of::<T>()).then(|| {
+        // SAFETY: the length matches and every bit pattern is a valid T (see `Plain`).
+        unsafe { std::ptr::read_unaligned(b.as_ptr().cast::<T>()) }
+    })
+}
+
+/// Writes a boundary log.
+pub struct LogWriter<W: Write> {
+    out: W,
+}
+
+impl<W: Write> LogWriter<W> {
+    /// Starts a log (writes the magic).
+    pub fn new(mut out: W) -> std::io::Result<Self> {
+        out.write_all(MAGIC)?;
+        Ok(Self { out })
+    }
+
+    /// Appends a record (with `sent_ns` zeroed).
+    pub fn write(&mut self, r: &Record) -> std::io::Result<()> {
+        let mut r = *r;
+        match &mut r {
+            Record::Psd(x) => x.stamp.sent_ns = 0,
+            Record::Encoders(x) => x.stamp.sent_ns = 0,
+            Record::Valves(x) => x.stamp.sent_ns = 0,
+            Record::Servos(x) => x.stamp.sent_ns = 0,
+        }
+        let payload = match &r {
+            Record::Psd(x) => bytes_of(x),
+            Record::Encoders(x) => bytes_of(x),
+            Record::Valves(x) => bytes_of(x),
+            Record::Servos(x) => bytes_of(x),
+        };
+        self.out.write_all(&[r.kind()])?;
+        self.out.write_all(&(payload.len() as u32).to_le_bytes())?;
+        self.out.write_all(payload)
+    }
+
+    /// Flushes the underlying writer.
+    pub fn flush(&mut self) -> std::io::Result<()> {
+        self.out.flush()
+    }
+}
+
+/// Why a log cannot be read.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum LogError {
+    /// Not a boundary log.
+    #[error("not a boundary log (bad magic)")]
+    BadMagic,
+    /// A record of unknown kind or wrong length.
+    #[error("corrupt record {index} at byte {offset}: {what}")]
+    Corrupt {
+        /// Record number.
+        index: usize,
+        /// Byte offset.
+        offset: usize,
+        /// What is wrong.
+        what: String,
+    },
+    /// The file could not be read.
+    #[error("{0}")]
+    Io(String),
+}
+
+/// Parses a whole log from bytes.
+pub fn parse(bytes: &[u8]) -> Result<Vec<Record>, LogError> {
+    if bytes.len() < MAGIC.len() || &bytes[..MAGIC.len()] != MAGIC {
+        return Err(LogError::BadMagic);
+    }
+    let mut out = Vec::new();
+    let mut i = MAGIC.len();
+    while i < bytes.len() {
+        let index = out.len();
+        let corrupt = |what: &str| LogError::Corrupt {
+            index,
+            offset: i,
+            what: what.to_string(),
+        };
+        if bytes.len() - i < 5 {
+            return Err(corrupt("truncated header"));
+        }
+        let kind = bytes[i];
+        let len =
+            u32::from_le_bytes([bytes[i + 1], bytes[i + 2], bytes[i + 3], bytes[i + 4]]) as usize;
+        let start = i + 5;
+        if bytes.len() - start < len {
+            return Err(corrupt("truncated payload"));
+        }
+        let p = &bytes[start..start + len];
+        let rec = match kind {
+            1 => from_bytes::<PsdFrame>(p).map(Record::Psd),
+            2 => from_bytes::<EncoderFrame>(p).map(Record::Encoders),
+            3 => from_bytes::<ValveCommand>(p).map(Record::Valves),
+            4 => from_bytes::<ServoCommand>(p).map(Record::Servos),
+            k => return Err(corrupt(&format!("unknown kind {k}"))),
+        }
+        .ok_or_else(|| corrupt(&format!("length {len} does not match kind {kind}")))?;
+        out.push(rec);
+        i = start + len;
+    }
+    Ok(out)
+}
+
+/// Reads a whole log file.
+pub fn read(path: &std::path::Path) -> Result<Vec<Record>, LogError> {
+    let mut b = Vec::new();
+    std::fs::File::open(path)
+        .and_then(|mut f| f.read_to_end(&mut b))
+        .map_err(|e| LogError::Io(format!("{}: {e}", path.display())))?;
+    parse(&b)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    #[test]
+    fn records_round_trip_with_send_times_zeroed() {
+        let mut v = Vec::new();
+        let mut w = LogWriter::new(&mut v).unwrap();
+        let mut p = PsdFrame::default();
+        p.stamp.tick = 7;
+        p.stamp.sent_ns = 99;
+        p.volts[2] = [1.0, 2.0, 3.0, 4.0];
+        p.seen = 5;
+        let mut c = ValveCommand::default();
+        c.on_ns[3] = 1234;
+        w.write(&Record::Psd(p)).unwrap();
+        w.write(&Record::Valves(c)).unwrap();
+        let back = parse(&v).unwrap();
+        p.stamp.sent_ns = 0;
+        assert_eq!(back, vec![Record::Psd(p), Record::Valves(c)]);
+    }
+
+    proptest! {
+        #[test]
+        fn arbitrary_bytes_never_panic(bytes in proptest::collection::vec(any::<u8>(), 0..600)) {
+            let _ = parse(&bytes);
+            let mut with_magic = MAGIC.to_vec();
+            with_magic.extend_from_slice(&bytes);
+            let _ = parse(&with_magic);
+        }
+    }
+}
