@@ -480,12 +480,19 @@ fn derivative(
     s: &RobotDynState,
     tau: &[f64; NJ],
     ext: &[ExternalForce],
+    damping: f64,
 ) -> Result<([f64; NDOF], [f64; NDOF]), DynError> {
     let (ab, qdd) = forward_dynamics(robot, inertia, s, tau, ext)?;
     let mut acc = [0.0; NDOF];
     acc[..3].copy_from_slice(&ab);
     acc[3..].copy_from_slice(&qdd);
-    Ok((s.rates(), acc))
+    let rates = s.rates();
+    if damping != 0.0 {
+        for i in 0..NDOF {
+            acc[i] -= damping * rates[i];
+        }
+    }
+    Ok((rates, acc))
 }
 
 fn advance(s: &RobotDynState, dg: &[f64; NDOF], dgd: &[f64; NDOF], h: f64) -> RobotDynState {
@@ -522,18 +529,45 @@ pub fn rk4_step_with<F>(
     t: f64,
     h: f64,
     ext: &[ExternalForce],
+    tau_of: F,
+) -> Result<RobotDynState, DynError>
+where
+    F: FnMut(f64, &RobotDynState) -> [f64; NJ],
+{
+    rk4_step_damped(robot, inertia, s, t, h, ext, 0.0, tau_of)
+}
+
+/// [`rk4_step_with`] with a uniform linear damping of every body's motion: each body `b`
+/// also feels the force `-damping m_b v_b` at its centre of mass and the moment
+/// `-damping I_b omega_b` (an air-bearing drag that makes a free body's velocity field
+/// decay as `exp(-damping t)`). Summed over the bodies its generalized force is exactly
+/// `-damping M(g) g_dot`, so it adds `-damping g_dot` to the accelerations, evaluated at
+/// every stage. `damping` is in 1/s; 0 gives [`rk4_step_with`] bit for bit.
+#[allow(clippy::too_many_arguments)]
+pub fn rk4_step_damped<F>(
+    robot: &RobotModel,
+    inertia: &RobotInertia,
+    s: &RobotDynState,
+    t: f64,
+    h: f64,
+    ext: &[ExternalForce],
+    damping: f64,
     mut tau_of: F,
 ) -> Result<RobotDynState, DynError>
 where
     F: FnMut(f64, &RobotDynState) -> [f64; NJ],
 {
-    let (v1, a1) = derivative(robot, inertia, s, &tau_of(t, s), ext)?;
+    if !damping.is_finite() {
+        return Err(DynError::NonFinite("damping"));
+    }
+    let d = damping;
+    let (v1, a1) = derivative(robot, inertia, s, &tau_of(t, s), ext, d)?;
     let s2 = advance(s, &v1, &a1, 0.5 * h);
-    let (v2, a2) = derivative(robot, inertia, &s2, &tau_of(t + 0.5 * h, &s2), ext)?;
+    let (v2, a2) = derivative(robot, inertia, &s2, &tau_of(t + 0.5 * h, &s2), ext, d)?;
     let s3 = advance(s, &v2, &a2, 0.5 * h);
-    let (v3, a3) = derivative(robot, inertia, &s3, &tau_of(t + 0.5 * h, &s3), ext)?;
+    let (v3, a3) = derivative(robot, inertia, &s3, &tau_of(t + 0.5 * h, &s3), ext, d)?;
     let s4 = advance(s, &v3, &a3, h);
-    let (v4, a4) = derivative(robot, inertia, &s4, &tau_of(t + h, &s4), ext)?;
+    let (v4, a4) = derivative(robot, inertia, &s4, &tau_of(t + h, &s4), ext, d)?;
     let mut dv = [0.0; NDOF];
     let mut da = [0.0; NDOF];
     for i in 0..NDOF {

@@ -2,14 +2,20 @@
 //! motion (multibody dynamics), not the planner's rate maps, so that the two can
 //! cross-check each other.
 //!
-//! See [`dynamics`] for the coordinates, the method and the API.
+//! See [`dynamics`] for the coordinates, the method and the API, [`sim`] for the whole
+//! facility's simulation (actuators, latches, events) and [`sensors`] for the emulated
+//! PSD and encoders.
 
 #![warn(missing_docs)]
 
 pub mod dynamics;
+pub mod sensors;
+pub mod sim;
 
 pub use dynamics::{
     bias_forces, computed_torque, external_gen_forces, forward_dynamics, mass_matrix, momenta,
-    rk4_step, rk4_step_with, Axes, DynError, ExternalForce, GenVector, MassMatrix, Momenta,
-    RobotDynState, NDOF,
+    rk4_step, rk4_step_damped, rk4_step_with, Axes, DynError, ExternalForce, GenVector, MassMatrix,
+    Momenta, RobotDynState, NDOF,
 };
+pub use sensors::{counts_to_angle, encoder_counts, NoiseRng, PsdSensor};
+pub use sim::{EventBodies, Latch, LatchTarget, PlantEvent, PlantEventKind, PlantSim, SimError};

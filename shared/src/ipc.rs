@@ -212,9 +212,13 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Sub<T> {
             let _ = self.listener.try_wait(|_| {});
             return Ok(true);
         }
-        self.listener
-            .timed_wait(|_| {}, timeout)
-            .map_err(|e| err(format!("wait on {}", self.service), e))?;
+        match self.listener.timed_wait(|_| {}, timeout) {
+            Ok(_) => {}
+            // A signal (SIGTERM from `float up`) interrupts the wait: not an error, the
+            // caller checks the termination flag.
+            Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => return Ok(false),
+            Err(e) => return Err(err(format!("wait on {}", self.service), e)),
+        }
         self.subscriber
             .has_samples()
             .map_err(|e| err(format!("poll {}", self.service), e))

@@ -214,6 +214,12 @@ pub struct ActuatorConfig {
     /// No fresh command within this many control periods: all valves closed, joints held.
     /// Default 2.
     pub watchdog_periods: u32,
+    /// The valves' opening delay, compensated: a pulse from closed is lengthened by
+    /// `valve_open_ms - valve_close_ms` (ms). Default 3 (as the emulated valves).
+    pub valve_open_ms: f64,
+    /// The valves' closing delay, compensated: a valve open from the previous period
+    /// closes this much earlier (ms). Default 2.
+    pub valve_close_ms: f64,
 }
 
 impl Default for ActuatorConfig {
@@ -222,6 +228,8 @@ impl Default for ActuatorConfig {
             modulation: Modulation::Pwm,
             min_on_ms: 2.0,
             watchdog_periods: 2,
+            valve_open_ms: 3.0,
+            valve_close_ms: 2.0,
         }
     }
 }
@@ -453,6 +461,8 @@ impl RigConfig {
         pos(s.max_sigma, "supervisor.max_sigma", &mut out);
         let a = &self.actuator;
         nonneg(a.min_on_ms, "actuator.min_on_ms", &mut out);
+        nonneg(a.valve_open_ms, "actuator.valve_open_ms", &mut out);
+        nonneg(a.valve_close_ms, "actuator.valve_close_ms", &mut out);
         if a.watchdog_periods == 0 {
             out.push("actuator.watchdog_periods: must be >= 1".into());
         }

@@ -43,6 +43,41 @@ enum Cmd {
         /// Folder written by `float plan`.
         dir: PathBuf,
     },
+    /// Start the process set (plant or drivers, PSD acquisition, estimator, supervisor,
+    /// actuator), run the scenario closed loop, stop cleanly, write a run folder.
+    Up {
+        /// Rig configuration. Default: config/rig.toml (the L assembly on the emulated plant).
+        #[arg(default_value = "config/rig.toml")]
+        rig: PathBuf,
+        /// Validate the configuration and everything it names; start nothing.
+        #[arg(long)]
+        check: bool,
+        /// Run folder. Default: runs/<scenario>-<time>.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Stop after this many seconds of wall time.
+        #[arg(long)]
+        max_wall: Option<f64>,
+        /// No progress lines.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Fit the PSD calibration: from measured points (CSV `x,y,v1,v2,v3,v4`) or, with
+    /// --synthesize, from the emulated sensor of a rig (a bulb on a grid of known points).
+    Calibrate {
+        /// Rig configuration (its psd.calibration is the output unless --out is given).
+        #[arg(long, default_value = "config/rig.toml")]
+        rig: PathBuf,
+        /// Measured points (CSV with header x,y,v1,v2,v3,v4).
+        #[arg(long, conflicts_with = "synthesize")]
+        points: Option<PathBuf>,
+        /// Measure the rig's emulated PSD on a grid instead.
+        #[arg(long)]
+        synthesize: bool,
+        /// Output calibration file.
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
 }
 
 /// A failure with its exit code.
@@ -74,6 +109,19 @@ fn main() -> ExitCode {
             dt,
             plot,
         } => cmd_plan(scenario.as_deref(), &out, dt, plot),
+        Cmd::Up {
+            rig,
+            check,
+            out,
+            max_wall,
+            quiet,
+        } => cmd_up(&rig, check, out, max_wall, quiet),
+        Cmd::Calibrate {
+            rig,
+            points,
+            synthesize,
+            out,
+        } => cmd_calibrate(&rig, points.as_deref(), synthesize, out.as_deref()),
         Cmd::Plot { dir } => float_processes::plot::plot(&dir)
             .map(|files| {
                 for f in files {
@@ -213,5 +261,76 @@ fn cmd_plan(
             println!("wrote {}", f.display());
         }
     }
+    Ok(())
+}
+
+fn cmd_up(
+    rig: &Path,
+    check: bool,
+    out: Option<PathBuf>,
+    max_wall: Option<f64>,
+    quiet: bool,
+) -> Result<(), Failure> {
+    if check {
+        let (cfg, sc) = float_processes::up::check(rig).map_err(bad_input)?;
+        println!(
+            "{}: ok (scenario \"{}\", {} steps, clock {:?}, {} Hz, domain {})",
+            rig.display(),
+            sc.name,
+            sc.steps.len(),
+            cfg.clock,
+            cfg.control_rate_hz,
+            cfg.domain
+        );
+        return Ok(());
+    }
+    float_processes::up::check(rig).map_err(bad_input)?;
+    float_shared::ipc::install_termination_handler();
+    let opts = float_processes::up::UpOptions {
+        out,
+        max_wall: max_wall.map(std::time::Duration::from_secs_f64),
+        quiet,
+        ..Default::default()
+    };
+    let (dir, outcome) =
+        float_processes::up::up(rig, &opts).map_err(|e| runtime(format!("{e:#}")))?;
+    use float_processes::up::Outcome;
+    match outcome {
+        Outcome::Done => Ok(()),
+        Outcome::Interrupted => Err(Failure {
+            code: 130,
+            msg: format!("interrupted; run folder {}", dir.display()),
+        }),
+        o => Err(runtime(format!("{o:?}; run folder {}", dir.display()))),
+    }
+}
+
+fn cmd_calibrate(
+    rig: &Path,
+    points: Option<&Path>,
+    synthesize: bool,
+    out: Option<&Path>,
+) -> Result<(), Failure> {
+    use float_processes::calibrate;
+    let cfg = float_shared::rig::RigConfig::from_file(rig).map_err(bad_input)?;
+    let sc = Scenario::from_file(&cfg.resolve(&cfg.scenario)).map_err(bad_input)?;
+    let pts = match (points, synthesize) {
+        (Some(p), _) => calibrate::read_points_csv(p).map_err(bad_input)?,
+        (None, true) => calibrate::synthesize(&cfg, &sc.model.granite),
+        (None, false) => return Err(bad_input("give --points FILE.csv or --synthesize")),
+    };
+    let cal =
+        calibrate::fit(&pts, cfg.plant.psd.min_sum, points.unwrap_or(rig)).map_err(bad_input)?;
+    let (rms, max, n) = calibrate::residuals(&cal, &pts);
+    let path = out
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| cfg.resolve(&cfg.psd.calibration));
+    calibrate::write(&cal, &path).map_err(|e| runtime(e.to_string()))?;
+    println!(
+        "calibration from {n} points: residual rms {:.3} mm, max {:.3} mm; written to {}",
+        rms * 1e3,
+        max * 1e3,
+        path.display()
+    );
     Ok(())
 }

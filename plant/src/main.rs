@@ -1,0 +1,283 @@
+//! The plant process: emulates the air-bearing units behind the hardware boundary.
+//!
+//! It serves exactly what a testbed driver serves (raw PSD frames on `float/hw/psd`,
+//! encoder counts and switches on `float/hw/encoders`) and consumes exactly what a driver
+//! consumes (valve timings on `float/hw/valves`, servo, prismatic and gripper commands on
+//! `float/hw/servos`). Separately it publishes its ground truth on `float/plant/truth`,
+//! for tests and evaluation only.
+//!
+//! Clocks: in `lockstep` it advances tick k+1 only when the actuation for tick k has
+//! arrived (or `lockstep_timeout_ms` passed: then valves closed, joints held, counted); in
+//! `realtime` it ticks on the monotonic clock at the control rate and applies the newest
+//! actuation. It records, in the run folder: the ground truth (`bodies.csv`,
+//! `systems.csv`, `thrust.csv` per tick), the boundary log (`boundary.bin`) and its
+//! events (`plant_events.csv`); files are flushed on every exit path.
+
+use std::io::{BufWriter, Write};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use float_plant::PlantSim;
+use float_shared::boundary::{LogWriter, Record};
+use float_shared::ipc::{self, health_state, HealthPub, ProcArgs, RigNode};
+use float_shared::rig::{Clock, RigConfig};
+use float_shared::scenario::Scenario;
+use float_shared::wire::{services, EncoderFrame, PsdFrame, ServoCommand, Truth, ValveCommand};
+use float_shared::world::body_names;
+
+fn main() {
+    ipc::die_with_parent();
+    ipc::install_termination_handler();
+    let args = ProcArgs::parse("plant");
+    if let Err(e) = run(&args) {
+        eprintln!("plant: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+/// The run folder's records.
+struct Recorder {
+    bodies: BufWriter<std::fs::File>,
+    systems: BufWriter<std::fs::File>,
+    thrust: BufWriter<std::fs::File>,
+    log: LogWriter<BufWriter<std::fs::File>>,
+    names: Vec<String>,
+}
+
+impl Recorder {
+    fn new(dir: &std::path::Path, names: Vec<String>) -> anyhow::Result<Self> {
+        let f = |n: &str| -> anyhow::Result<BufWriter<std::fs::File>> {
+            let p = dir.join(n);
+            Ok(BufWriter::new(
+                std::fs::File::create(&p).with_context(|| p.display().to_string())?,
+            ))
+        };
+        let mut bodies = f("bodies.csv")?;
+        writeln!(bodies, "{}", float_shared::output::BODIES_HEADER)?;
+        let mut systems = f("systems.csv")?;
+        writeln!(systems, "{}", float_shared::output::SYSTEMS_HEADER)?;
+        let mut thrust = f("thrust.csv")?;
+        writeln!(thrust, "t,i1x,i1y,i2x,i2y")?;
+        let log = LogWriter::new(f("boundary.bin")?)?;
+        Ok(Self {
+            bodies,
+            systems,
+            thrust,
+            log,
+            names,
+        })
+    }
+
+    fn truth(&mut self, sim: &PlantSim, truth: &Truth) -> anyhow::Result<()> {
+        let t = sim.time();
+        for (name, b) in self
+            .names
+            .iter()
+            .zip(truth.bodies.iter())
+            .take(truth.n as usize)
+        {
+            write!(self.bodies, "{t},{name}")?;
+            for x in b {
+                write!(self.bodies, ",{x}")?;
+            }
+            writeln!(self.bodies)?;
+        }
+        let s = sim.world().systems(sim.model());
+        for (n, st) in [("RS", &s.rs), ("MS", &s.ms), ("AS", &s.as_)] {
+            writeln!(
+                self.systems,
+                "{t},{n},{},{},{},{},{},{},{},{}",
+                st.mass, st.inertia, st.com.x, st.com.y, st.theta, st.v.x, st.v.y, st.omega
+            )?;
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.bodies.flush()?;
+        self.systems.flush()?;
+        self.thrust.flush()?;
+        self.log.flush()
+    }
+}
+
+fn run(args: &ProcArgs) -> anyhow::Result<()> {
+    let rig = RigConfig::from_file(&args.rig).map_err(anyhow::Error::msg)?;
+    let sc = Scenario::from_file(&rig.resolve(&rig.scenario)).map_err(anyhow::Error::msg)?;
+    let mut sim = PlantSim::new(&sc, &rig).map_err(|e| anyhow::anyhow!("{e}"))?;
+    let node = RigNode::new(&rig.domain, "plant")?;
+    let psd = node.publisher::<PsdFrame>(services::HW_PSD)?;
+    let enc = node.publisher::<EncoderFrame>(services::HW_ENCODERS)?;
+    let truth_pub = node.publisher::<Truth>(services::TRUTH)?;
+    let valves_sub = node.subscriber::<ValveCommand>(services::HW_VALVES)?;
+    let servos_sub = node.subscriber::<ServoCommand>(services::HW_SERVOS)?;
+    let mut health = HealthPub::new(&node, "plant", 10)?;
+    let mut rec = match &args.run_dir {
+        Some(d) => Some(Recorder::new(d, body_names(&sc.model))?),
+        None => None,
+    };
+    health.set(health_state::RUNNING, "ticking")?;
+    let r = tick_loop(
+        &rig,
+        &mut sim,
+        &psd,
+        &enc,
+        &truth_pub,
+        &valves_sub,
+        &servos_sub,
+        &mut health,
+        rec.as_mut(),
+    );
+    if let Some(rec) = rec.as_mut() {
+        rec.flush()?;
+        if let Some(d) = &args.run_dir {
+            let mut f = BufWriter::new(std::fs::File::create(d.join("plant_events.csv"))?);
+            writeln!(f, "t,tick,event")?;
+            for e in sim.events() {
+                writeln!(f, "{},{},{:?}", e.t, e.tick, e.kind)?;
+            }
+            f.flush()?;
+        }
+    }
+    let msg = match &r {
+        Ok(()) => "stopped".to_string(),
+        Err(e) => format!("failed: {e}"),
+    };
+    let _ = health.set(
+        if r.is_ok() {
+            health_state::STOPPED
+        } else {
+            health_state::FAILED
+        },
+        &msg,
+    );
+    r
+}
+
+#[allow(clippy::too_many_arguments)]
+fn tick_loop(
+    rig: &RigConfig,
+    sim: &mut PlantSim,
+    psd: &ipc::Pub<PsdFrame>,
+    enc: &ipc::Pub<EncoderFrame>,
+    truth_pub: &ipc::Pub<Truth>,
+    valves_sub: &ipc::Sub<ValveCommand>,
+    servos_sub: &ipc::Sub<ServoCommand>,
+    health: &mut HealthPub,
+    mut rec: Option<&mut Recorder>,
+) -> anyhow::Result<()> {
+    let period = Duration::from_nanos(rig.period_ns());
+    let timeout = Duration::from_secs_f64(rig.lockstep_timeout_ms * 1e-3);
+    let start = Instant::now();
+    let t0_ns = ipc::now_ns();
+    let mut valves = ValveCommand::default();
+    let mut servos = ServoCommand {
+        hold: 1,
+        ..ServoCommand::default()
+    };
+    while !ipc::termination_requested() {
+        let tick = sim.tick();
+        // In realtime the tick time is the monotonic clock; in lockstep, simulated time.
+        if rig.clock == Clock::Realtime {
+            let due = start + period * tick as u32;
+            let now = Instant::now();
+            if due > now {
+                std::thread::sleep(due - now);
+            } else if now - due > period {
+                health.health.missed_deadlines += 1;
+            }
+        }
+        let tick_ns = match rig.clock {
+            Clock::Lockstep => (sim.time() * 1e9).round() as u64,
+            Clock::Realtime => ipc::now_ns() - t0_ns,
+        };
+        let c0 = ipc::now_ns();
+        let mut e = sim.encoder_frame();
+        let mut p = sim.psd_frame();
+        let tr = sim.truth();
+        e.stamp.tick_ns = tick_ns;
+        p.stamp.tick_ns = tick_ns;
+        let sent = ipc::now_ns();
+        e.stamp.sent_ns = sent;
+        p.stamp.sent_ns = sent;
+        enc.send(e)?;
+        psd.send(p)?;
+        let mut trs = tr;
+        trs.stamp.tick_ns = tick_ns;
+        trs.stamp.sent_ns = sent;
+        truth_pub.send(trs)?;
+        if let Some(r) = rec.as_deref_mut() {
+            r.log.write(&Record::Encoders(e))?;
+            r.log.write(&Record::Psd(p))?;
+            r.truth(sim, &tr)?;
+        }
+        // The actuation for this tick.
+        let deadline = Instant::now()
+            + match rig.clock {
+                Clock::Lockstep => timeout,
+                Clock::Realtime => period,
+            };
+        let (mut got_v, mut got_s) = (false, false);
+        loop {
+            for s in servos_sub.drain()? {
+                if s.stamp.tick == tick {
+                    servos = s;
+                    got_s = true;
+                } else if rig.clock == Clock::Realtime && s.stamp.tick < tick {
+                    servos = s;
+                }
+            }
+            for v in valves_sub.drain()? {
+                if v.stamp.tick == tick {
+                    valves = v;
+                    got_v = true;
+                } else if rig.clock == Clock::Realtime && v.stamp.tick < tick {
+                    valves = v;
+                }
+            }
+            if (got_v && got_s) || ipc::termination_requested() {
+                break;
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                break;
+            }
+            valves_sub.wait(left.min(Duration::from_millis(50)))?;
+        }
+        if !(got_v && got_s) {
+            health.health.stale += 1;
+            if rig.clock == Clock::Lockstep {
+                // No actuation: the safe state of the hardware.
+                valves = ValveCommand {
+                    stamp: valves.stamp,
+                    safe: 1,
+                    ..ValveCommand::default()
+                };
+                servos.hold = 1;
+            }
+        }
+        if let Some(r) = rec.as_deref_mut() {
+            r.log.write(&Record::Servos(servos))?;
+            r.log.write(&Record::Valves(valves))?;
+            let th = tr.thrust;
+            writeln!(
+                r.thrust,
+                "{},{},{},{},{}",
+                sim.time(),
+                th[0][0],
+                th[0][1],
+                th[1][0],
+                th[1][1]
+            )?;
+        }
+        sim.step(&valves, &servos)
+            .map_err(|e| anyhow::anyhow!("tick {tick}: {e}"))?;
+        let h = &mut health.health;
+        h.stamp = e.stamp;
+        h.cycles += 1;
+        h.rejected = sim.rejected();
+        h.compute_ns = ipc::now_ns() - c0;
+        health.tick()?;
+    }
+    Ok(())
+}

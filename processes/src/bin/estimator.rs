@@ -1,0 +1,81 @@
+//! Estimator process: bulb positions, encoder counts, the commanded thrust and the
+//! supervisor's announced events in; estimates of X and rates of RS, MS, AS out.
+//!
+//! Wakes on each bulb sample (tick k). The encoder frame of tick k was published by the
+//! hardware before its PSD frame, so it is already buffered; the valve command and the
+//! supervisor status of tick k-1 arrived before the hardware advanced to tick k, so the
+//! inputs of every update are fixed by the tick: lockstep runs are deterministic.
+
+use std::time::Duration;
+
+use float_processes::estimator::Estimator;
+use float_shared::ipc::{self, health_state, HealthPub, ProcArgs, RigNode};
+use float_shared::rig::RigConfig;
+use float_shared::scenario::Scenario;
+use float_shared::wire::{services, Bulbs, EncoderFrame, Estimate, SupervisorStatus, ValveCommand};
+
+fn main() {
+    ipc::die_with_parent();
+    ipc::install_termination_handler();
+    let args = ProcArgs::parse("estimator");
+    if let Err(e) = run(&args) {
+        eprintln!("estimator: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run(args: &ProcArgs) -> anyhow::Result<()> {
+    let rig = RigConfig::from_file(&args.rig).map_err(anyhow::Error::msg)?;
+    let sc = Scenario::from_file(&rig.resolve(&rig.scenario)).map_err(anyhow::Error::msg)?;
+    let mut est = Estimator::from_rig(&sc, &rig);
+    let node = RigNode::new(&rig.domain, "estimator")?;
+    let bulbs = node.subscriber::<Bulbs>(services::BULBS)?;
+    let encoders = node.subscriber::<EncoderFrame>(services::HW_ENCODERS)?;
+    let valves = node.subscriber::<ValveCommand>(services::HW_VALVES)?;
+    let status = node.subscriber::<SupervisorStatus>(services::SUPERVISOR)?;
+    let state = node.publisher::<Estimate>(services::STATE)?;
+    let mut health = HealthPub::new(&node, "estimator", 10)?;
+    health.set(health_state::READY, "waiting for bulbs")?;
+    let mut last: Option<u64> = None;
+    while !ipc::termination_requested() {
+        if !bulbs.wait(Duration::from_millis(100))? {
+            continue;
+        }
+        while let Some(b) = bulbs.try_recv()? {
+            let t0 = ipc::now_ns();
+            if let Some(l) = last {
+                if b.stamp.tick <= l {
+                    health.health.stale += 1;
+                    continue;
+                }
+                health.health.gaps += b.stamp.tick - l - 1;
+            }
+            last = Some(b.stamp.tick);
+            for s in status.drain()? {
+                est.set_supervisor(&s);
+            }
+            for v in valves.drain()? {
+                if v.stamp.tick < b.stamp.tick {
+                    est.set_valves(&v);
+                }
+            }
+            for e in encoders.drain()? {
+                est.set_encoders(&e);
+            }
+            let mut out = est.update(&b);
+            out.stamp.sent_ns = ipc::now_ns();
+            state.send(out)?;
+            let c = *est.counters();
+            let h = &mut health.health;
+            h.stamp = b.stamp;
+            h.cycles += 1;
+            h.rejected = c.rejected + c.outliers + c.encoder_rejected;
+            h.stale += 0;
+            h.compute_ns = ipc::now_ns() - t0;
+            h.state = health_state::RUNNING;
+            health.tick()?;
+        }
+    }
+    health.set(health_state::STOPPED, "stopped")?;
+    Ok(())
+}

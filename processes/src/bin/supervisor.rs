@@ -1,0 +1,136 @@
+//! The assembly supervisor process: estimates in, commands and status out.
+//!
+//! Wakes on each estimate, reads the switches from the encoder frame of the same tick,
+//! runs one control cycle of [`float_processes::supervisor::Supervisor`], publishes its
+//! status (first: the estimator applies announced events on the next tick) and then the
+//! command. Writes the step log to `events.csv` in the run folder. A stale estimate makes
+//! it hold (no thrust, joints held), reported on its status.
+
+use std::io::Write;
+use std::time::Duration;
+
+use anyhow::Context;
+use float_processes::supervisor::Supervisor;
+use float_shared::ipc::{self, health_state, HealthPub, ProcArgs, RigNode};
+use float_shared::rig::RigConfig;
+use float_shared::scenario::Scenario;
+use float_shared::wire::{services, EncoderFrame, Estimate, SupervisorCommand, SupervisorStatus};
+
+fn main() {
+    ipc::die_with_parent();
+    ipc::install_termination_handler();
+    let args = ProcArgs::parse("supervisor");
+    if let Err(e) = run(&args) {
+        eprintln!("supervisor: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run(args: &ProcArgs) -> anyhow::Result<()> {
+    let rig = RigConfig::from_file(&args.rig).map_err(anyhow::Error::msg)?;
+    let sc = Scenario::from_file(&rig.resolve(&rig.scenario)).map_err(anyhow::Error::msg)?;
+    let node = RigNode::new(&rig.domain, "supervisor")?;
+    let state = node.subscriber::<Estimate>(services::STATE)?;
+    let encoders = node.subscriber::<EncoderFrame>(services::HW_ENCODERS)?;
+    let status_pub = node.publisher::<SupervisorStatus>(services::SUPERVISOR)?;
+    let command = node.publisher::<SupervisorCommand>(services::COMMAND)?;
+    let mut health = HealthPub::new(&node, "supervisor", 10)?;
+    let mut sup = Supervisor::new(&sc, &rig.supervisor, rig.plant.prismatic_s);
+    let mut log = match &args.run_dir {
+        Some(d) => {
+            let p = d.join("events.csv");
+            let mut f = std::io::BufWriter::new(
+                std::fs::File::create(&p).with_context(|| p.display().to_string())?,
+            );
+            writeln!(f, "t,step,primitive,event,rs_vx,rs_vy,rs_omega,ms_vx,ms_vy,ms_omega,as_vx,as_vy,as_omega")?;
+            Some(f)
+        }
+        None => None,
+    };
+    status_pub.send(sup.status())?;
+    health.set(health_state::READY, "waiting for estimates")?;
+    let mut last_enc = EncoderFrame::default();
+    let mut last_tick: Option<u64> = None;
+    let mut reported_end = false;
+    while !ipc::termination_requested() {
+        if !state.wait(Duration::from_millis(100))? {
+            continue;
+        }
+        for e in encoders.drain()? {
+            last_enc = e;
+        }
+        while let Some(est) = state.try_recv()? {
+            let t0 = ipc::now_ns();
+            let h = &mut health.health;
+            if let Some(lt) = last_tick {
+                if est.stamp.tick <= lt {
+                    h.stale += 1;
+                    continue;
+                }
+                h.gaps += est.stamp.tick - lt - 1;
+            }
+            last_tick = Some(est.stamp.tick);
+            if last_enc.stamp.tick != est.stamp.tick {
+                // The switches must be of the same tick; take what is there and count it.
+                for e in encoders.drain()? {
+                    last_enc = e;
+                }
+                if last_enc.stamp.tick != est.stamp.tick {
+                    h.stale += 1;
+                }
+            }
+            let mut cmd = sup.update(&est, &last_enc);
+            let mut st = sup.status();
+            let now = ipc::now_ns();
+            st.stamp.sent_ns = now;
+            status_pub.send(st)?;
+            cmd.stamp.sent_ns = now;
+            command.send(cmd)?;
+            let h = &mut health.health;
+            h.cycles += 1;
+            h.stamp = est.stamp;
+            h.compute_ns = ipc::now_ns() - t0;
+            h.state = health_state::RUNNING;
+            if let Some(f) = log.as_mut() {
+                for l in sup.take_log() {
+                    write!(
+                        f,
+                        "{},{},{},{}",
+                        l.t,
+                        l.step,
+                        l.primitive,
+                        l.event.replace(',', ";")
+                    )?;
+                    for x in l.rates.iter().flatten() {
+                        write!(f, ",{x}")?;
+                    }
+                    writeln!(f)?;
+                }
+            }
+            if sup.finished() && !reported_end {
+                reported_end = true;
+                let msg = sup
+                    .failure()
+                    .map(|m| format!("failed: {m}"))
+                    .unwrap_or_else(|| "scenario done".into());
+                health.set(
+                    if sup.failure().is_some() {
+                        health_state::FAILED
+                    } else {
+                        health_state::STOPPED
+                    },
+                    &msg,
+                )?;
+                if let Some(f) = log.as_mut() {
+                    f.flush()?;
+                }
+            }
+            health.tick()?;
+        }
+    }
+    if let Some(mut f) = log {
+        f.flush()?;
+    }
+    health.set(health_state::STOPPED, "stopped")?;
+    Ok(())
+}

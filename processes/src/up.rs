@@ -1,0 +1,385 @@
+//! `float up`: starts the process set, shows progress, stops it cleanly, writes the run
+//! folder and its summary.
+//!
+//! Order of start: the consumers first (actuator, supervisor, estimator, PSD
+//! acquisition), each until it reports ready on its health, then the hardware boundary
+//! (plant or replay), so no sample is published before its subscribers exist. Order of
+//! stop: the boundary and the sensing side first, then the supervisor, the actuator last
+//! (its watchdog has closed every valve by then). Every child gets SIGTERM when `float up`
+//! dies (PR_SET_PDEATHSIG), so none outlives it.
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, ExitStatus, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::{bail, Context};
+use float_shared::ipc::{self, health_state, RigNode, Sub};
+use float_shared::rig::{Boundary, Policy, RigConfig};
+use float_shared::scenario::Scenario;
+use float_shared::wire::{self, services, Health, SupervisorStatus};
+
+/// Options of `float up`.
+#[derive(Debug, Clone)]
+pub struct UpOptions {
+    /// The run folder; default `runs/<scenario>-<unix time>`.
+    pub out: Option<PathBuf>,
+    /// Print a progress line at most this often.
+    pub progress_every: Duration,
+    /// Stop after this much wall time even if the scenario has not ended.
+    pub max_wall: Option<Duration>,
+    /// Quiet: no progress lines.
+    pub quiet: bool,
+}
+
+impl Default for UpOptions {
+    fn default() -> Self {
+        Self {
+            out: None,
+            progress_every: Duration::from_secs(1),
+            max_wall: None,
+            quiet: false,
+        }
+    }
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    /// The supervisor finished the scenario.
+    Done,
+    /// The supervisor stopped on an error.
+    Failed(String),
+    /// A process died (name, how).
+    Died(String, String),
+    /// Ctrl-C or SIGTERM.
+    Interrupted,
+    /// The wall-time limit passed.
+    TimedOut,
+}
+
+/// The processes of the set, in start order (the boundary last).
+const CONSUMERS: [&str; 4] = ["actuator", "supervisor", "estimator", "psd"];
+
+struct Proc {
+    name: String,
+    child: Child,
+}
+
+fn bin_dir() -> anyhow::Result<PathBuf> {
+    let exe = std::env::current_exe().context("locating the float binary")?;
+    Ok(exe.parent().map(Path::to_path_buf).unwrap_or_default())
+}
+
+fn spawn(name: &str, bin: &str, rig: &Path, dir: &Path) -> anyhow::Result<Proc> {
+    let path = bin_dir()?.join(bin);
+    if !path.exists() {
+        bail!(
+            "{} not found beside float (build the workspace: cargo build --release)",
+            path.display()
+        );
+    }
+    let log = std::fs::File::create(dir.join(format!("{name}.log")))?;
+    let err = log.try_clone()?;
+    let child = Command::new(&path)
+        .arg("--rig")
+        .arg(rig)
+        .arg("--run-dir")
+        .arg(dir)
+        .stdin(Stdio::null())
+        .stdout(log)
+        .stderr(err)
+        .spawn()
+        .with_context(|| format!("starting {}", path.display()))?;
+    Ok(Proc {
+        name: name.to_string(),
+        child,
+    })
+}
+
+fn describe(st: ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt;
+    match (st.code(), st.signal()) {
+        (Some(c), _) => format!("exit code {c}"),
+        (None, Some(s)) => format!("killed by signal {s}"),
+        _ => "unknown".into(),
+    }
+}
+
+fn signal(pid: u32, sig: i32) {
+    extern "C" {
+        fn kill(pid: i32, sig: i32) -> i32;
+    }
+    // SAFETY: kill(2) on a child's pid.
+    unsafe {
+        kill(pid as i32, sig);
+    }
+}
+
+fn stop(p: &mut Proc, grace: Duration) -> String {
+    if let Ok(Some(st)) = p.child.try_wait() {
+        return describe(st);
+    }
+    signal(p.child.id(), 15);
+    let t = Instant::now();
+    while t.elapsed() < grace {
+        if let Ok(Some(st)) = p.child.try_wait() {
+            return describe(st);
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let _ = p.child.kill();
+    p.child
+        .wait()
+        .map(describe)
+        .unwrap_or_else(|e| e.to_string())
+        + " (after SIGKILL)"
+}
+
+/// Checks a rig config and everything it names, without starting anything.
+pub fn check(rig_path: &Path) -> Result<(RigConfig, Scenario), String> {
+    let rig = RigConfig::from_file(rig_path)?;
+    let sc = Scenario::from_file(&rig.resolve(&rig.scenario)).map_err(|e| e.to_string())?;
+    let cal = rig.resolve(&rig.psd.calibration);
+    if matches!(rig.boundary, Boundary::Plant) {
+        crate::calibrate::read(&cal)
+            .map_err(|e| format!("{}: psd.calibration: {e}", rig_path.display()))?;
+    }
+    if let Boundary::Replay { log } = &rig.boundary {
+        let p = rig.resolve(log);
+        float_shared::boundary::read(&p)
+            .map_err(|e| format!("{}: boundary.log: {}: {e}", rig_path.display(), p.display()))?;
+    }
+    if sc.model.workpieces.len() > wire::MAX_BODIES - 9 {
+        return Err(format!(
+            "{}: the wire format carries at most {} workpieces",
+            rig_path.display(),
+            wire::MAX_BODIES - 9
+        ));
+    }
+    Ok((rig, sc))
+}
+
+struct Watch {
+    health: Vec<(String, Sub<Health>, Health)>,
+    status: Sub<SupervisorStatus>,
+    last_status: SupervisorStatus,
+}
+
+impl Watch {
+    fn poll(&mut self) -> anyhow::Result<()> {
+        for (_, sub, h) in self.health.iter_mut() {
+            for x in sub.drain()? {
+                *h = x;
+            }
+        }
+        for s in self.status.drain()? {
+            self.last_status = s;
+        }
+        Ok(())
+    }
+    fn health(&self, name: &str) -> Option<&Health> {
+        self.health
+            .iter()
+            .find(|(n, _, _)| n == name)
+            .map(|(_, _, h)| h)
+    }
+}
+
+/// Runs the process set of `rig_path`; returns the run folder and the outcome.
+pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome)> {
+    let (rig, sc) = check(rig_path).map_err(anyhow::Error::msg)?;
+    let rig_abs = std::fs::canonicalize(rig_path)?;
+    let cleaned = ipc::clean_dead_nodes(&rig.domain)?;
+    let alive = ipc::alive_nodes(&rig.domain)?;
+    let ours: Vec<&String> = alive.iter().filter(|n| n.as_str() != "float-up").collect();
+    if !ours.is_empty() {
+        bail!("domain {:?} is in use by live nodes {ours:?}: another rig is running (use another domain)", rig.domain);
+    }
+    let dir = match &opts.out {
+        Some(d) => d.clone(),
+        None => {
+            let t = std::time::SystemTime::now()
+                .duration_since(std::time::UNIX_EPOCH)
+                .unwrap_or_default()
+                .as_secs();
+            PathBuf::from("runs").join(format!("{}-{t}", sc.name))
+        }
+    };
+    std::fs::create_dir_all(&dir).with_context(|| dir.display().to_string())?;
+    let dir = std::fs::canonicalize(&dir)?;
+    let say = |s: &str| {
+        if !opts.quiet {
+            println!("{s}");
+        }
+    };
+    say(&format!(
+        "float up: {} ({} steps), clock {:?}, domain {}, run folder {}{}",
+        sc.name,
+        sc.steps.len(),
+        rig.clock,
+        rig.domain,
+        dir.display(),
+        if cleaned > 0 {
+            format!(", cleaned {cleaned} dead node(s)")
+        } else {
+            String::new()
+        }
+    ));
+    let node = RigNode::new(&rig.domain, "float-up")?;
+    let mut watch = Watch {
+        health: Vec::new(),
+        status: node.subscriber::<SupervisorStatus>(services::SUPERVISOR)?,
+        last_status: SupervisorStatus::default(),
+    };
+    let boundary = match &rig.boundary {
+        Boundary::Plant => Some(("plant", "plant")),
+        Boundary::Replay { .. } => Some(("plant", "replay")),
+        Boundary::External => None,
+    };
+    for n in CONSUMERS.iter().copied().chain(boundary.map(|b| b.0)) {
+        watch.health.push((
+            n.to_string(),
+            node.subscriber::<Health>(&services::health(n))?,
+            Health::default(),
+        ));
+    }
+    let started = Instant::now();
+    let mut procs: Vec<Proc> = Vec::new();
+    let mut restarts: Vec<(String, String)> = Vec::new();
+    let result = (|| -> anyhow::Result<Outcome> {
+        for n in CONSUMERS {
+            procs.push(spawn(n, n, &rig_abs, &dir)?);
+            let t = Instant::now();
+            loop {
+                watch.poll()?;
+                if watch
+                    .health(n)
+                    .is_some_and(|h| h.state >= health_state::READY)
+                {
+                    break;
+                }
+                if let Some(st) = procs
+                    .last_mut()
+                    .and_then(|p| p.child.try_wait().ok().flatten())
+                {
+                    return Ok(Outcome::Died(n.into(), describe(st)));
+                }
+                if t.elapsed() > Duration::from_secs(20) {
+                    bail!(
+                        "{n} did not report ready within 20 s (see {}/{n}.log)",
+                        dir.display()
+                    );
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        }
+        if let Some((name, bin)) = boundary {
+            procs.push(spawn(name, bin, &rig_abs, &dir)?);
+        }
+        say(&format!(
+            "all processes started in {:.2} s",
+            started.elapsed().as_secs_f64()
+        ));
+        let mut last_print = Instant::now() - opts.progress_every;
+        let mut last_step = u32::MAX;
+        loop {
+            if ipc::termination_requested() {
+                return Ok(Outcome::Interrupted);
+            }
+            if opts.max_wall.is_some_and(|m| started.elapsed() > m) {
+                return Ok(Outcome::TimedOut);
+            }
+            watch.poll()?;
+            for i in 0..procs.len() {
+                let Ok(Some(st)) = procs[i].child.try_wait() else {
+                    continue;
+                };
+                let name = procs[i].name.clone();
+                let how = describe(st);
+                let policy = match name.as_str() {
+                    "plant" => rig.processes.plant.policy,
+                    "psd" => rig.processes.psd.policy,
+                    "estimator" => rig.processes.estimator.policy,
+                    "supervisor" => rig.processes.supervisor.policy,
+                    _ => rig.processes.actuator.policy,
+                };
+                eprintln!("float up: {name} died ({how})");
+                if policy == Policy::Restart && restarts.len() < 10 {
+                    restarts.push((name.clone(), how));
+                    eprintln!("float up: restarting {name}");
+                    procs[i] = spawn(&name, &name, &rig_abs, &dir)?;
+                } else {
+                    return Ok(Outcome::Died(name, how));
+                }
+            }
+            let s = watch.last_status;
+            match s.state {
+                2 => return Ok(Outcome::Done),
+                3 => return Ok(Outcome::Failed(wire::msg(&s.msg))),
+                _ => {}
+            }
+            if !opts.quiet && (last_print.elapsed() >= opts.progress_every || s.step != last_step) {
+                last_print = Instant::now();
+                last_step = s.step;
+                let plant = watch.health("plant").copied().unwrap_or_default();
+                let sim_t = plant.stamp.tick_ns as f64 * 1e-9;
+                let wall = started.elapsed().as_secs_f64();
+                let misses: u64 = watch
+                    .health
+                    .iter()
+                    .map(|(_, _, h)| h.missed_deadlines)
+                    .sum();
+                println!(
+                    "  step {}/{} {:<4} {:>5.1}%  sim t {:>7.2} s  real-time factor {:>6.2}  deadline misses {}{}",
+                    s.step + 1,
+                    s.n_steps,
+                    primitive_name(s.primitive),
+                    s.progress * 100.0,
+                    sim_t,
+                    sim_t / wall.max(1e-9),
+                    misses,
+                    if s.state == 1 { "  HOLDING" } else { "" }
+                );
+            }
+            std::thread::sleep(Duration::from_millis(20));
+        }
+    })();
+    // Stop in order: the boundary and sensing first, the actuator last.
+    let mut exits = Vec::new();
+    for name in ["plant", "psd", "estimator", "supervisor", "actuator"] {
+        if let Some(p) = procs.iter_mut().find(|p| p.name == name) {
+            exits.push((name.to_string(), stop(p, Duration::from_secs(3))));
+        }
+    }
+    let _ = watch.poll();
+    let wall = started.elapsed().as_secs_f64();
+    let healths: Vec<(String, Health)> = watch
+        .health
+        .iter()
+        .map(|(n, _, h)| (n.clone(), *h))
+        .collect();
+    drop(watch);
+    drop(node);
+    let _ = ipc::clean_dead_nodes(&rig.domain);
+    let outcome = result?;
+    let summary =
+        crate::summary::write(&dir, &sc, &rig, &outcome, wall, &exits, &restarts, &healths)?;
+    say(&summary);
+    Ok((dir, outcome))
+}
+
+/// The primitive's name from its status code.
+pub fn primitive_name(code: u8) -> &'static str {
+    ["S", "P", "D", "K", "R", "PDK", "PDR", "wait"]
+        .get(code as usize)
+        .copied()
+        .unwrap_or("?")
+}
+
+/// Writes `text` to `path`, creating it.
+pub fn write_text(path: &Path, text: &str) -> std::io::Result<()> {
+    let mut f = std::fs::File::create(path)?;
+    f.write_all(text.as_bytes())?;
+    f.sync_all()
+}
