@@ -22,7 +22,9 @@ use float_shared::boundary::{LogWriter, Record};
 use float_shared::ipc::{self, health_state, HealthPub, ProcArgs, RigNode};
 use float_shared::rig::{Clock, RigConfig};
 use float_shared::scenario::Scenario;
-use float_shared::wire::{services, EncoderFrame, PsdFrame, ServoCommand, Truth, ValveCommand};
+use float_shared::wire::{
+    services, EncoderFrame, PsdFrame, ServoCommand, SupervisorStatus, Truth, ValveCommand,
+};
 use float_shared::world::body_names;
 
 fn main() {
@@ -111,6 +113,7 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
     let truth_pub = node.publisher::<Truth>(services::TRUTH)?;
     let valves_sub = node.subscriber::<ValveCommand>(services::HW_VALVES)?;
     let servos_sub = node.subscriber::<ServoCommand>(services::HW_SERVOS)?;
+    let status_sub = node.subscriber::<SupervisorStatus>(services::SUPERVISOR)?;
     let mut health = HealthPub::new(&node, "plant", 10)?;
     let mut rec = match &args.run_dir {
         Some(d) => Some(Recorder::new(d, body_names(&sc.model))?),
@@ -123,8 +126,7 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
         &psd,
         &enc,
         &truth_pub,
-        &valves_sub,
-        &servos_sub,
+        (&valves_sub, &servos_sub, &status_sub),
         &mut health,
         rec.as_mut(),
     );
@@ -161,8 +163,11 @@ fn tick_loop(
     psd: &ipc::Pub<PsdFrame>,
     enc: &ipc::Pub<EncoderFrame>,
     truth_pub: &ipc::Pub<Truth>,
-    valves_sub: &ipc::Sub<ValveCommand>,
-    servos_sub: &ipc::Sub<ServoCommand>,
+    (valves_sub, servos_sub, status_sub): (
+        &ipc::Sub<ValveCommand>,
+        &ipc::Sub<ServoCommand>,
+        &ipc::Sub<SupervisorStatus>,
+    ),
     health: &mut HealthPub,
     mut rec: Option<&mut Recorder>,
 ) -> anyhow::Result<()> {
@@ -272,6 +277,18 @@ fn tick_loop(
         }
         sim.step(&valves, &servos)
             .map_err(|e| anyhow::anyhow!("tick {tick}: {e}"))?;
+        // The scenario has ended (the supervisor's status of this tick came before its
+        // command): stop ticking, so the record ends at the same tick in every run.
+        if status_sub.drain()?.iter().any(|s| s.state >= 2) {
+            if let Some(r) = rec.as_deref_mut() {
+                r.flush()?;
+            }
+            health.set(health_state::STOPPED, "scenario ended: ticking stopped")?;
+            while !ipc::termination_requested() {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            break;
+        }
         let h = &mut health.health;
         h.stamp = e.stamp;
         h.cycles += 1;

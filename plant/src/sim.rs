@@ -16,7 +16,9 @@
 //!   `h = 1 / physics_rate_hz`. Each physics step is integrated with `n` RK4 steps of
 //!   `h / n`, `n >= 1` chosen each period so that the stiffest servo mode stays well
 //!   inside RK4's stability region (`|h s| <= 2` for its roots `s`, see
-//!   [`PlantSim::integration_substeps`]); with the default gains and a bare arm `n = 2`.
+//!   [`PlantSim::integration_substeps`]). With the default gains and bare arms the fastest
+//!   root is 3000-4500 1/s (the 0.5 kg link 3 on `kd = 4`): `n = 2` or 3 at 1 kHz; with a
+//!   table on link 3, `n = 1`.
 //!
 //! # Actuators
 //!

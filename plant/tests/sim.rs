@@ -231,6 +231,163 @@ fn lcg(state: &mut u64) -> u64 {
     *state >> 33
 }
 
+/// Mass, centroidal inertia, centre of mass and centre-of-mass velocity of a set of
+/// bodies of a truth frame.
+fn system_of(b: &[[f64; 8]; MAX_BODIES], set: &[usize]) -> (f64, f64, DVec2, DVec2) {
+    let m: f64 = set.iter().map(|&i| b[i][0]).sum();
+    let c = set
+        .iter()
+        .map(|&i| DVec2::new(b[i][2], b[i][3]) * b[i][0])
+        .sum::<DVec2>()
+        / m;
+    let v = set
+        .iter()
+        .map(|&i| DVec2::new(b[i][5], b[i][6]) * b[i][0])
+        .sum::<DVec2>()
+        / m;
+    let inertia = set
+        .iter()
+        .map(|&i| b[i][1] + b[i][0] * (DVec2::new(b[i][2], b[i][3]) - c).length_squared())
+        .sum();
+    (m, inertia, c, v)
+}
+
+/// Captures from many approaches: momentum exact, kinetic energy never gained. Cross-check
+/// with the planner's docking map (Eq. 14, joints locked, from `float_shared::primitives`):
+/// the plant's joints are free during the impulse (servo torques are finite), so its
+/// post-impact velocities lie in a larger space than the locked robot's, and it must keep
+/// at least the energy the locked map keeps (both are momentum-conserving projections).
+/// Once the servos have damped the internal motion the two agree: the rigid motion is
+/// fixed by the conserved momenta.
+#[test]
+fn captures_never_gain_energy_and_keep_at_least_the_locked_joint_energy() {
+    use float_shared::primitives::{dock_maps, Inertial};
+    use nalgebra::Vector3;
+    let d = |x: f64| x.to_radians();
+    // (robot rates [vx, vy, omega], material table rates)
+    let cases = [
+        ([0.006, 0.0, 0.0], [0.0, 0.0, 0.0]),
+        ([0.0, 0.006, 0.0], [0.0, 0.0, 0.0]),
+        ([-0.004, 0.003, d(0.3)], [0.001, -0.002, d(-0.5)]),
+        ([0.0, 0.0, 0.0], [0.003, 0.003, d(0.8)]),
+        ([0.003, -0.004, d(-0.4)], [-0.002, 0.0, d(0.2)]),
+        ([0.005, 0.002, d(0.2)], [0.0, 0.003, 0.0]),
+        ([-0.002, -0.005, d(-0.2)], [0.002, 0.001, d(-0.6)]),
+    ];
+    let rig = rig();
+    let link = &scenario().model.robot.arm_a;
+    let (mut loss_free, mut loss_locked) = (Vec::new(), Vec::new());
+    for (rs, ms) in cases {
+        let mut sc = aligned_scenario(0.0, 0.0);
+        sc.initial.robot.rates = rs;
+        sc.initial.material_table.rates = ms;
+        let mut sim = PlantSim::new(&sc, &rig).unwrap();
+        run(&mut sim, 40, |_| (no_thrust(), hold([1, 0], [0, 0])));
+        let mut late = sim.clone();
+        let settled = run(&mut late, 1000, |_| (no_thrust(), hold([1, 0], [0, 0])));
+        let Some((e, b)) = sim
+            .events()
+            .iter()
+            .zip(sim.event_bodies())
+            .find(|(e, _)| matches!(e.kind, PlantEventKind::Capture { .. }))
+        else {
+            panic!("no capture for {rs:?} {ms:?}");
+        };
+        let PlantEventKind::Capture {
+            ke_before,
+            ke_after,
+            offset,
+            ..
+        } = e.kind
+        else {
+            unreachable!()
+        };
+        let (pb, lb, _) = body_totals(&b.before, b.n);
+        let (pa, la, _) = body_totals(&b.after, b.n);
+        assert!((pa - pb).length() < 1e-15 && (la - lb).abs() < 1e-15);
+        assert!(ke_after <= ke_before, "the capture gained energy");
+        // The locked-joint map, from the bodies just before: RS = the robot's seven
+        // bodies, MS = the table and its eight workpieces; contact at the gripper point.
+        let bb = &b.before;
+        let rs_set: Vec<usize> = (0..7).collect();
+        let ms_set: Vec<usize> = std::iter::once(7).chain(9..17).collect();
+        let (m_r, i_r, c_r, v_r) = system_of(bb, &rs_set);
+        let (m_t, i_t, c_t, v_t) = system_of(bb, &ms_set);
+        let [_, _, x3, y3, th3, ..] = bb[3];
+        let origin3 = DVec2::new(x3, y3) - rotate(th3, link.links[2].com);
+        let p = origin3 + rotate(th3, link.gripper.p);
+        let maps = dock_maps(
+            &Inertial {
+                mass: m_r,
+                inertia: i_r,
+                com: c_r,
+            },
+            &Inertial {
+                mass: m_t,
+                inertia: i_t,
+                com: c_t,
+            },
+            p,
+        )
+        .unwrap();
+        let (t1, r1) = maps.apply(
+            Vector3::new(v_t.x, v_t.y, bb[7][7]),
+            Vector3::new(v_r.x, v_r.y, bb[0][7]),
+        );
+        let ke_sys = |m: f64, i: f64, r: Vector3<f64>| {
+            0.5 * (m * (r[0] * r[0] + r[1] * r[1]) + i * r[2] * r[2])
+        };
+        let ke_as =
+            0.5 * (bb[8][0] * (bb[8][5].powi(2) + bb[8][6].powi(2)) + bb[8][1] * bb[8][7].powi(2));
+        let ke_locked = ke_sys(m_r, i_r, r1) + ke_sys(m_t, i_t, t1) + ke_as;
+        let lf = 1.0 - ke_after / ke_before;
+        let ll = 1.0 - ke_locked / ke_before;
+        eprintln!(
+            "robot {rs:.4?} MS {ms:.4?}: centering {:.2} mm; energy lost {:.2} % (free joints) vs {:.2} % (locked, Eq. 14)",
+            offset * 1e3,
+            100.0 * lf,
+            100.0 * ll
+        );
+        assert!(
+            lf >= 0.0 && lf <= ll + 1e-3 * ll,
+            "free joints lost more than locked ones"
+        );
+        // 10 s later the servos have damped the internal motion: the combined body turns
+        // at the locked map's rate with the locked map's energy (the default servo with a
+        // 12 kg table on link 3 is a 2.6 rad/s mode with damping ratio 0.26: slow).
+        let end = settled.last().unwrap();
+        let (_, _, ke_end) = totals(end);
+        let om_end = end.bodies[7][7];
+        eprintln!(
+            "    10 s later: rate {:.6} vs locked map {:.6} deg/s; energy {:.4e} vs locked {:.4e} J",
+            om_end.to_degrees(),
+            t1[2].to_degrees(),
+            ke_end,
+            ke_locked
+        );
+        assert!(
+            (om_end - t1[2]).abs() < 2e-3f64.to_radians(),
+            "settled rate"
+        );
+        assert!(
+            (ke_end - ke_locked).abs() < 5e-3 * ke_locked,
+            "settled energy"
+        );
+        loss_free.push(lf);
+        loss_locked.push(ll);
+    }
+    let range = |v: &[f64]| {
+        let lo = v.iter().cloned().fold(f64::MAX, f64::min);
+        let hi = v.iter().cloned().fold(0.0, f64::max);
+        (100.0 * lo, 100.0 * hi)
+    };
+    let (f, l) = (range(&loss_free), range(&loss_locked));
+    eprintln!(
+        "energy lost at capture: free joints {:.1}-{:.1} %, locked joints {:.1}-{:.1} %",
+        f.0, f.1, l.0, l.1
+    );
+}
+
 /// With thrust, the change of total momentum equals the thrust impulse summed from
 /// `Truth.thrust`, and the change of angular momentum the moment of the thrust about the
 /// origin. Here the rig ticks at the physics rate (one physics step per tick, over which

@@ -169,10 +169,7 @@ impl Acquisition {
         if u.abs() > 1.2 || v.abs() > 1.2 {
             return Err(Reading::Rejected);
         }
-        let p = self
-            .calibration
-            .position(volts)
-            .ok_or(Reading::Rejected)?;
+        let p = self.calibration.position(volts).ok_or(Reading::Rejected)?;
         if let Some((lo, hi)) = self.config.bounds {
             if p.x < lo.x || p.y < lo.y || p.x > hi.x || p.y > hi.y {
                 return Err(Reading::Rejected);
@@ -266,7 +263,11 @@ mod tests {
         let optics = &rig.plant.psd;
         let c = psd_center(optics, &g);
         let mut noise = Gauss::new(3);
-        let pts = [DVec2::new(0.5, 0.4), DVec2::new(1.8, 1.2), DVec2::new(3.3, 2.1)];
+        let pts = [
+            DVec2::new(0.5, 0.4),
+            DVec2::new(1.8, 1.2),
+            DVec2::new(3.3, 2.1),
+        ];
         for p in pts {
             let n = 4000;
             let mut s2 = 0.0;

@@ -363,6 +363,8 @@ pub struct Actuator {
     pulsing: [bool; NOZZLES],
     /// Each valve was commanded open to the end of the last period.
     open_at_end: [bool; NOZZLES],
+    /// Valve lag still owed to the current run of each valve (ns).
+    lag_owed: [i64; NOZZLES],
     /// Valve opening and closing delays compensated (ns).
     open_ns: i64,
     close_ns: i64,
@@ -468,6 +470,7 @@ impl Actuator {
             owed: [0.0; NOZZLES],
             pulsing: [false; NOZZLES],
             open_at_end: [false; NOZZLES],
+            lag_owed: [0; NOZZLES],
             open_ns: (cfg.valve_open_ms * 1e6).round() as i64,
             close_ns: (cfg.valve_close_ms * 1e6).round() as i64,
             state: State::Idle,
@@ -761,28 +764,41 @@ impl Actuator {
         self.owed = [0.0; NOZZLES];
         self.pulsing = [false; NOZZLES];
         self.open_at_end = [false; NOZZLES];
+        self.lag_owed = [0; NOZZLES];
     }
 
     /// Turns the modulated (delivered) on-times into commanded ones for valves with an
-    /// opening delay `open` and a closing delay `close`: a pulse from closed delivers
-    /// `on + close - open`, so it is lengthened by `open - close`; a valve still open from
-    /// the previous period delivers `on + close`, so it closes `close` earlier.
+    /// opening delay `open` and a closing delay `close`. A run of open periods (a valve
+    /// open across a period boundary is not closed in between) delivers its commanded
+    /// length plus `close - open`, so each run is lengthened by `open - close`: at its
+    /// start, or, when the run fills the period, at its end (carried in `lag_owed`).
     fn compensate(&mut self, on_ns: &mut [u32; NOZZLES]) {
-        let p = self.period_ns;
-        if self.open_ns == 0 && self.close_ns == 0 {
+        let p = self.period_ns as i64;
+        let lag = self.open_ns - self.close_ns;
+        if lag == 0 {
             return;
         }
         for k in 0..NOZZLES {
             let on = on_ns[k] as i64;
-            let adj = if on == 0 || on as u32 >= p {
-                on
+            let mut cmd = if on == 0 {
+                // The run (if any) ends at the period start: extend it by what it is owed.
+                if self.open_at_end[k] {
+                    self.lag_owed[k]
+                } else {
+                    0
+                }
             } else if self.open_at_end[k] {
-                (on - self.close_ns).max(0)
+                on + self.lag_owed[k]
             } else {
-                (on + self.open_ns - self.close_ns).max(1)
+                on + lag
             };
-            on_ns[k] = adj.clamp(0, p as i64) as u32;
-            self.open_at_end[k] = on_ns[k] >= p;
+            self.lag_owed[k] = (cmd - p).max(0);
+            if on == 0 && !self.open_at_end[k] {
+                self.lag_owed[k] = 0;
+            }
+            cmd = cmd.clamp(0, p);
+            on_ns[k] = cmd as u32;
+            self.open_at_end[k] = cmd >= p;
         }
     }
 
@@ -926,6 +942,8 @@ mod tests {
             modulation,
             min_on_ms: 2.0,
             watchdog_periods: 2,
+            valve_open_ms: 0.0,
+            valve_close_ms: 0.0,
         }
     }
 

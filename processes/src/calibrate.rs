@@ -356,7 +356,10 @@ pub fn read(path: &Path) -> Result<Calibration, CalibrateError> {
         toml::from_str(&text).map_err(|e| invalid(e.to_string().trim_end().to_string()))?;
     for (name, c) in [("cx", &cal.cx), ("cy", &cal.cy)] {
         if let Some(i) = c.iter().position(|v| !v.is_finite()) {
-            return Err(invalid(format!("{name}[{i}]: must be finite (got {})", c[i])));
+            return Err(invalid(format!(
+                "{name}[{i}]: must be finite (got {})",
+                c[i]
+            )));
         }
     }
     if !cal.min_sum.is_finite() || cal.min_sum < 0.0 {
@@ -405,10 +408,16 @@ mod tests {
         let mut a = Gauss::new(7);
         let mut b = Gauss::new(7);
         let xs: Vec<f64> = (0..20000).map(|_| a.normal()).collect();
-        assert!(xs.iter().zip((0..20000).map(|_| b.normal())).all(|(x, y)| *x == y));
+        assert!(xs
+            .iter()
+            .zip((0..20000).map(|_| b.normal()))
+            .all(|(x, y)| *x == y));
         let mean = xs.iter().sum::<f64>() / xs.len() as f64;
         let var = xs.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / xs.len() as f64;
-        assert!(mean.abs() < 0.03 && (var - 1.0).abs() < 0.05, "{mean} {var}");
+        assert!(
+            mean.abs() < 0.03 && (var - 1.0).abs() < 0.05,
+            "{mean} {var}"
+        );
     }
 
     #[test]
@@ -425,8 +434,13 @@ mod tests {
         let mut worst: f64 = 0.0;
         let n = 400;
         for k in 0..n {
-            let p = DVec2::new(0.07 + 3.46 * ((k * 37) % n) as f64 / n as f64, 0.07 + 2.26 * k as f64 / n as f64);
-            let v = optics.volts(optics.detector(c, p).unwrap()).map(|x| x as f32);
+            let p = DVec2::new(
+                0.07 + 3.46 * ((k * 37) % n) as f64 / n as f64,
+                0.07 + 2.26 * k as f64 / n as f64,
+            );
+            let v = optics
+                .volts(optics.detector(c, p).unwrap())
+                .map(|x| x as f32);
             let d = (cal.position(&v).unwrap() - p).length();
             s2 += d * d;
             worst = worst.max(d);
@@ -485,13 +499,19 @@ mod tests {
         let msg = e.to_string();
         println!("{msg}");
         assert!(e.is_bad_input());
-        assert!(msg.contains("bad.csv:4:") && msg.contains("v3") && msg.contains("oops"), "{msg}");
+        assert!(
+            msg.contains("bad.csv:4:") && msg.contains("v3") && msg.contains("oops"),
+            "{msg}"
+        );
         std::fs::write(&f, "0.1,0.2,1,1,1\n").unwrap();
         let msg = read_points_csv(&f).unwrap_err().to_string();
         assert!(msg.contains("bad.csv:1:") && msg.contains("got 5"), "{msg}");
         std::fs::write(&f, "0.1,0.2,1,1,1,inf\n").unwrap();
         let msg = read_points_csv(&f).unwrap_err().to_string();
-        assert!(msg.contains("bad.csv:1:") && msg.contains("finite"), "{msg}");
+        assert!(
+            msg.contains("bad.csv:1:") && msg.contains("finite"),
+            "{msg}"
+        );
         // Too few points: the file is named.
         std::fs::write(&f, "0.1,0.2,1,1,1,1\n").unwrap();
         let msg = fit_from_csv(&f).unwrap_err().to_string();

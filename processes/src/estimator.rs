@@ -30,15 +30,22 @@
 //!   centre of mass in the unit's frame (for RS from the joint angles and the parts held).
 //! - While RS is docked with a table the two are one rigid body: the state is
 //!   `[cx, cy, theta0, vx, vy, L, rx, ry, rtheta]`, the combined centre of mass, the base
-//!   angle, the combined twist as momentum, and the pose of the table frame in the base
-//!   frame (constant, estimated: it is what the latch caught). All four bulbs are fused
-//!   into it. At the DOCK announcement the two free filters merge by conservation of
-//!   linear and angular momentum (exact for a plastic impact that locks the two) and the
-//!   rate covariances are inflated ([`EstimatorOptions::dock_rate_sigma`]) for what the
-//!   latch did that the model does not know. At PICKUP and RELEASE the membership changes
-//!   and the body splits again: positions are continuous, each system's centre of mass is
-//!   recomputed from its new members and its velocity is the rigid field's there (no body
-//!   changes velocity). JOIN changes the membership inside RS only.
+//!   angle, the combined twist (velocity and angular momentum about the combined centre
+//!   of mass), and the pose of the table frame in the base frame (constant but
+//!   estimated). All four bulbs are fused into it. At the DOCK announcement the two free
+//!   filters merge: the latch centres the table on the contact, so the relative pose
+//!   starts at the one the joint angles give (gripper frame on the grasp frame, or the
+//!   held part on the slot, within [`EstimatorOptions::dock_pose_sigma`]; the estimates'
+//!   own if they are far from it), and the rates follow from conservation of linear
+//!   momentum and of angular momentum about a fixed point (exact for the plastic impact
+//!   that locks the two); the rate covariances are inflated
+//!   ([`EstimatorOptions::dock_rate_sigma`]) for what the latch did that the model does
+//!   not know. At PICKUP and RELEASE the membership changes and the body splits again:
+//!   positions are continuous, each system's centre of mass is recomputed from its new
+//!   members and its velocity is the rigid field's there (no body changes velocity).
+//!   JOIN changes the membership inside RS only.
+//! - An event is taken to happen at the time of its `event_tick`
+//!   ([`Estimator::set_supervisor`]).
 //! - Process noise: `accel_noise` and `angular_noise` as white accelerations, plus a
 //!   fraction of each thrust impulse ([`EstimatorOptions::thrust_sigma`]); a coasting
 //!   unit (a table; RS with no valve open and the joints still) gets a fraction of them
@@ -200,6 +207,8 @@ pub struct EstimatorCounters {
     pub events_ignored: u64,
     /// Supervisor events never seen (a jump of `event_seq`).
     pub events_missed: u64,
+    /// Dockings taken from a latch seen in the encoder frame, before their announcement.
+    pub latch_docks: u64,
 }
 
 #[derive(Debug, Clone)]
@@ -295,6 +304,7 @@ pub struct Estimator {
     /// Membership (holders, docking); its poses are not used.
     members: World,
     initial_rates: [[f64; 3]; 3],
+    initial_angles: [f64; 3],
     free: [Option<Free>; 3],
     pair: Option<Pair>,
     t_ns: Option<u64>,
@@ -305,6 +315,10 @@ pub struct Estimator {
     joints: [JointKf; NJ],
     valves: [Option<ValveCommand>; 4],
     last_seq: u32,
+    /// Latch bits of the last encoder frame, and a capture seen there (arm, tick) not
+    /// applied yet.
+    latched: u8,
+    latch_rise: Option<(ArmId, u64)>,
     pending: [Option<SupervisorStatus>; 4],
     last_seen: [Option<u64>; 3],
     reject_run: [u32; 3],
@@ -447,7 +461,11 @@ impl Estimator {
     }
 
     /// An estimator with explicit options.
-    pub fn with_options(scenario: &Scenario, cfg: &EstimatorConfig, opts: EstimatorOptions) -> Self {
+    pub fn with_options(
+        scenario: &Scenario,
+        cfg: &EstimatorConfig,
+        opts: EstimatorOptions,
+    ) -> Self {
         let members = World::initial(scenario);
         let q = scenario.initial.robot.q;
         let ini = &scenario.initial;
@@ -461,6 +479,11 @@ impl Estimator {
                 ini.material_table.rates,
                 ini.assembly_table.rates,
             ],
+            initial_angles: [
+                ini.robot.pose.theta,
+                ini.material_table.pose.theta,
+                ini.assembly_table.pose.theta,
+            ],
             free: [None, None, None],
             pair: None,
             t_ns: None,
@@ -471,6 +494,8 @@ impl Estimator {
             joints: q.map(JointKf::new),
             valves: [None; 4],
             last_seq: 0,
+            latched: 0,
+            latch_rise: None,
             pending: [None; 4],
             last_seen: [None; 3],
             reject_run: [0; 3],
@@ -636,6 +661,12 @@ impl Estimator {
 
     /// Encoder counts of this tick.
     pub fn set_encoders(&mut self, enc: &EncoderFrame) {
+        let rose = enc.latched & !self.latched & 3;
+        self.latched = enc.latched;
+        if rose != 0 {
+            let arm = if rose & 1 != 0 { ArmId::A } else { ArmId::B };
+            self.latch_rise = Some((arm, enc.stamp.tick));
+        }
         let q = joint_angles(&enc.counts, self.opts.encoder_counts);
         if !q.iter().all(|v| v.is_finite()) {
             self.counters.encoder_rejected += 1;
@@ -664,11 +695,12 @@ impl Estimator {
         let res = std::f64::consts::TAU / self.opts.encoder_counts;
         let r = res * res / 12.0;
         let qn = self.opts.joint_accel_noise.powi(2);
-        for j in 0..NJ {
-            if self.enc_ns.is_none() {
-                self.joints[j] = JointKf::new(q[j]);
+        let first = self.enc_ns.is_none();
+        for (kf, &qj) in self.joints.iter_mut().zip(q.iter()) {
+            if first {
+                *kf = JointKf::new(qj);
             } else {
-                self.joints[j].step(q[j], dt, qn, r);
+                kf.step(qj, dt, qn, r);
             }
         }
         self.q_meas = q;
@@ -755,7 +787,11 @@ impl Estimator {
             return false;
         };
         let part = st.event_part as usize;
-        if self.members.dock.is_some() || part >= self.members.holders.len() {
+        if let Some(d) = self.members.dock {
+            // Already docked from the latch: the announcement confirms it.
+            return d.table == table && d.arm == arm && d.part == part;
+        }
+        if part >= self.members.holders.len() {
             return false;
         }
         let release = self.members.owner(part) == Owner::Robot(arm);
@@ -820,7 +856,11 @@ impl Estimator {
                 p9[(8, 8)] += sa * sa;
                 symmetrize(&mut p9);
                 if all_finite(&x9) && all_finite_m(&p9) {
-                    self.pair = Some(Pair { table, x: x9, p: p9 });
+                    self.pair = Some(Pair {
+                        table,
+                        x: x9,
+                        p: p9,
+                    });
                 }
             }
             _ => {
@@ -832,6 +872,89 @@ impl Estimator {
         self.last_seen[RS] = seen;
         self.last_seen[u] = seen;
         true
+    }
+
+    /// The docking a capture by `arm` made, from the estimated poses: the workpiece on a
+    /// table whose grasp frame is nearest the empty gripper (pickup docking), or the free
+    /// slot nearest a part the arm holds (release docking). As an announcement.
+    fn infer_dock(&self, arm: ArmId) -> Option<SupervisorStatus> {
+        let m = &self.model;
+        let q = self.q_meas;
+        let rs = self.free[RS].as_ref()?;
+        let (rho, _, _) = self.robot_geo(&q);
+        let base = Pose {
+            p: DVec2::new(rs.x[0], rs.x[1]) - rotate(rs.x[2], rho),
+            theta: rs.x[2],
+        };
+        let link3 = base.compose(&kinematics::link_frames(&m.robot, &q)[3 * arm.index() + 2]);
+        let table_pose = |t: TableId| -> Option<Pose> {
+            let f = self.free[unit_of_table(t)].as_ref()?;
+            let com = self.table_geo(t).com;
+            Some(Pose {
+                p: DVec2::new(f.x[0], f.x[1]) - rotate(f.x[2], com),
+                theta: f.x[2],
+            })
+        };
+        let dist = |a: &Pose, b: &Pose| -> Option<f64> {
+            let (dp, da) = (
+                (a.p - b.p).length(),
+                float_shared::geom::wrap_angle(a.theta - b.theta).abs(),
+            );
+            (dp < 0.02 && da < 0.2).then_some(dp + 0.1 * da)
+        };
+        let n = self.members.holders.len();
+        let held: Vec<usize> = (0..n)
+            .filter(|&w| self.members.owner(w) == Owner::Robot(arm))
+            .collect();
+        let mut best: Option<(f64, TableId, usize, usize)> = None;
+        for t in TableId::BOTH {
+            let Some(tp) = table_pose(t) else {
+                continue;
+            };
+            if held.is_empty() {
+                let gripper = link3.compose(&m.robot.arm(arm).gripper);
+                for w in 0..n {
+                    if self.members.owner(w) != Owner::Table(t) || self.members.root(w) != w {
+                        continue;
+                    }
+                    let grasp = tp
+                        .compose(&self.members.pose_in_owner(w))
+                        .compose(&m.workpieces[w].grasp);
+                    if let Some(d) = dist(&gripper, &grasp) {
+                        if best.is_none_or(|b| d < b.0) {
+                            best = Some((d, t, w, 0));
+                        }
+                    }
+                }
+            } else {
+                for (k, sl) in m.table(t).slots.iter().enumerate() {
+                    let taken = self.members.holders.iter().any(
+                        |h| matches!(h, Holder::Slot { table, slot, .. } if *table == t && *slot == k),
+                    );
+                    if taken {
+                        continue;
+                    }
+                    let slot = tp.compose(&sl.pose);
+                    for &w in &held {
+                        let part = link3.compose(&self.members.pose_in_owner(w));
+                        if let Some(d) = dist(&part, &slot) {
+                            if best.is_none_or(|b| d < b.0) {
+                                best = Some((d, t, w, k));
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let (_, t, w, k) = best?;
+        Some(SupervisorStatus {
+            event_kind: event_kind::DOCK,
+            event_part: w as u8,
+            event_arm: arm.index() as u8,
+            event_table: t.index() as u8,
+            event_slot: k as u8,
+            ..SupervisorStatus::default()
+        })
     }
 
     /// Ends the docking (if any) after a membership change made by `change`: the pair
@@ -865,10 +988,10 @@ impl Estimator {
                 let before: [(DVec2, f64, f64); 3] = [0, 1, 2].map(|u| self.unit_geo(u, &q));
                 change(&mut self.members);
                 self.members.dock = None;
-                for u in 0..3 {
+                for (u, b) in before.into_iter().enumerate() {
                     let after = self.unit_geo(u, &q);
                     if let Some(f) = self.free[u].as_mut() {
-                        refit_free(f, before[u], after);
+                        refit_free(f, b, after);
                     }
                 }
             }
@@ -994,13 +1117,21 @@ impl Estimator {
                 // not closed in between: the pulse runs on into the next one.
                 let runs_on = c.period_ns > 0
                     && on >= c.period_ns
-                    && self.valves.iter().flatten().any(|d| {
-                        d.stamp.tick == c.stamp.tick + 1 && d.on_ns[n] > 0
-                    });
+                    && self
+                        .valves
+                        .iter()
+                        .flatten()
+                        .any(|d| d.stamp.tick == c.stamp.tick + 1 && d.on_ns[n] > 0);
                 let e = if runs_on {
-                    c.stamp.tick_ns.saturating_add(u64::from(c.period_ns)).saturating_add(open)
+                    c.stamp
+                        .tick_ns
+                        .saturating_add(u64::from(c.period_ns))
+                        .saturating_add(open)
                 } else {
-                    c.stamp.tick_ns.saturating_add(u64::from(on)).saturating_add(close)
+                    c.stamp
+                        .tick_ns
+                        .saturating_add(u64::from(on))
+                        .saturating_add(close)
                 };
                 let (a, b) = (s.max(ta), e.min(tb));
                 if b > a {
@@ -1061,7 +1192,12 @@ impl Estimator {
             let (rho, m, inertia, w_int) = if u == RS {
                 let ri = self.members.robot_inertia(&self.model);
                 let fr = kinematics::free_base_rates(&self.model.robot, &ri, &q_mid, &qd_avg, 0.0);
-                (fr.posture.rs_com, fr.posture.mass, fr.posture.inertia, fr.omega0)
+                (
+                    fr.posture.rs_com,
+                    fr.posture.mass,
+                    fr.posture.inertia,
+                    fr.omega0,
+                )
             } else {
                 let (c, m, i) = self.unit_geo(u, &q_now);
                 (c, m, i, 0.0)
@@ -1187,10 +1323,10 @@ impl Estimator {
         let (rho, _, inertia) = self.unit_geo(u, &q);
         let [b0, b1] = self.model_bulbs(u);
         let d = (b1 - b0).length().max(0.05);
-        // Continue the unwrapped angle of the filter or the scenario's.
+        // Continue the unwrapped angle of the filter, or the scenario's initial one.
         let reference = match keep {
             Some(k) => k.x[2],
-            None => 0.0,
+            None => self.initial_angles[u],
         };
         let theta = reference + float_shared::geom::wrap_angle(pose.theta - reference);
         let c = pose.p + rotate(theta, rho);
@@ -1241,7 +1377,6 @@ impl Estimator {
             if let [Some(a), Some(b)] = zs {
                 let tol = 10.0 * a.1.max(b.1) + 0.005;
                 if let Some(pose) = self.fix(u, [a, b], tol) {
-                    // The scenario's angle disambiguates nothing here: bulbs give it fully.
                     self.init_free(u, pose, a.1.max(b.1), None);
                     self.last_seen[u] = Some(t);
                     self.counters.bulbs_used += 2;
@@ -1252,9 +1387,7 @@ impl Estimator {
         let q = self.q_meas;
         let (rho, _, _) = self.unit_geo(u, &q);
         let bulbs = self.model_bulbs(u);
-        let h = |x: &V6, b: DVec2| -> DVec2 {
-            DVec2::new(x[0], x[1]) + rotate(x[2], b - rho)
-        };
+        let h = |x: &V6, b: DVec2| -> DVec2 { DVec2::new(x[0], x[1]) + rotate(x[2], b - rho) };
         let (mut x, mut p) = (f.x, f.p);
         // Gate every bulb against the prediction first.
         let gate = self.cfg.outlier_sigma * self.cfg.outlier_sigma;
@@ -1321,13 +1454,20 @@ impl Estimator {
         let geo = self.pair_geo(table, &q);
         let rb = self.model_bulbs(RS);
         let tb = self.model_bulbs(u);
-        let ids = [unit_bulbs(RS)[0], unit_bulbs(RS)[1], unit_bulbs(u)[0], unit_bulbs(u)[1]];
+        let ids = [
+            unit_bulbs(RS)[0],
+            unit_bulbs(RS)[1],
+            unit_bulbs(u)[0],
+            unit_bulbs(u)[1],
+        ];
         let zs = ids.map(|i| z[i]);
         let Some(pair) = self.pair.clone() else {
             // Fix the pair from all four bulbs.
             if let [Some(a), Some(b), Some(c), Some(d)] = zs {
                 let tol = 10.0 * a.1.max(b.1).max(c.1).max(d.1) + 0.005;
-                if let (Some(base), Some(tp)) = (self.fix(RS, [a, b], tol), self.fix(u, [c, d], tol)) {
+                if let (Some(base), Some(tp)) =
+                    (self.fix(RS, [a, b], tol), self.fix(u, [c, d], tol))
+                {
                     let r = base.inverse().compose(&tp);
                     let rho = geo.rho(&r);
                     let cm = base.transform(rho);
@@ -1447,6 +1587,18 @@ impl Estimator {
         self.t_ns = Some(t);
         self.stamp = bulbs.stamp;
         self.apply_due(bulbs.stamp.tick);
+        if let Some((arm, tick)) = self.latch_rise {
+            if tick <= bulbs.stamp.tick {
+                self.latch_rise = None;
+                if self.members.dock.is_none() {
+                    if let Some(st) = self.infer_dock(arm) {
+                        if self.on_dock(&st) {
+                            self.counters.latch_docks += 1;
+                        }
+                    }
+                }
+            }
+        }
         let z = self.usable(bulbs);
         if self.members.dock.is_some() {
             self.measure_pair(&z, t);
@@ -1495,8 +1647,8 @@ impl Estimator {
             };
             let x = f.x;
             s[u] = Some([x[0], x[1], x[2], x[3], x[4], x[5] / inertia + w_int]);
-            for k in 0..5 {
-                var[u][k] = f.p[(k, k)];
+            for (k, v) in var[u].iter_mut().enumerate().take(5) {
+                *v = f.p[(k, k)];
             }
             var[u][5] = f.p[(5, 5)] / (inertia * inertia);
         }
@@ -1542,8 +1694,7 @@ impl Estimator {
                 }
                 _ => ok = false,
             }
-            for k in 0..6 {
-                let vk = var[u][k];
+            for (k, &vk) in var[u].iter().enumerate() {
                 e.var[u][k] = if vk.is_finite() && vk >= 0.0 {
                     vk
                 } else {
@@ -1576,7 +1727,10 @@ fn jac_free(x: &V6, l: DVec2) -> SMatrix<f64, 2, 6> {
 }
 
 /// Numerical Jacobian of a 2-D measurement.
-fn jac2<const N: usize>(x: &SVector<f64, N>, h: impl Fn(&SVector<f64, N>) -> DVec2) -> SMatrix<f64, 2, N> {
+fn jac2<const N: usize>(
+    x: &SVector<f64, N>,
+    h: impl Fn(&SVector<f64, N>) -> DVec2,
+) -> SMatrix<f64, 2, N> {
     jacobian(x, |x| {
         let p = h(x);
         Vector2::new(p.x, p.y)
@@ -1715,12 +1869,26 @@ mod tests {
         // Splitting without a membership change keeps the frames where they were.
         let back = split(&geo, &geo, &x9);
         for k in [0, 1, 2, 6, 7, 8] {
-            assert!((back[k] - x12[k]).abs() < 1e-12, "{k}: {} vs {}", back[k], x12[k]);
+            assert!(
+                (back[k] - x12[k]).abs() < 1e-12,
+                "{k}: {} vs {}",
+                back[k],
+                x12[k]
+            );
         }
         // And the angular momentum about the origin is the same before and after.
         let lo = |c: DVec2, v: DVec2, l: f64, mass: f64| l + mass * cross(c, v);
-        let l_before = lo(DVec2::new(x12[0], x12[1]), DVec2::new(x12[3], x12[4]), x12[5], geo.m_r)
-            + lo(DVec2::new(x12[6], x12[7]), DVec2::new(x12[9], x12[10]), x12[11], geo.m_t);
+        let l_before = lo(
+            DVec2::new(x12[0], x12[1]),
+            DVec2::new(x12[3], x12[4]),
+            x12[5],
+            geo.m_r,
+        ) + lo(
+            DVec2::new(x12[6], x12[7]),
+            DVec2::new(x12[9], x12[10]),
+            x12[11],
+            geo.m_t,
+        );
         let l_after = lo(
             DVec2::new(back[0], back[1]),
             DVec2::new(back[3], back[4]),

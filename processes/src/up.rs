@@ -297,6 +297,13 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
                 };
                 let name = procs[i].name.clone();
                 let how = describe(st);
+                if name == "plant"
+                    && st.success()
+                    && matches!(rig.boundary, Boundary::Replay { .. })
+                {
+                    say("replay source reached the end of its log");
+                    return Ok(Outcome::Done);
+                }
                 let policy = match name.as_str() {
                     "plant" => rig.processes.plant.policy,
                     "psd" => rig.processes.psd.policy,

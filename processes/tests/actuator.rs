@@ -69,6 +69,9 @@ fn config(modulation: Modulation) -> ActuatorConfig {
         modulation,
         min_on_ms: MIN_ON * 1e-6,
         watchdog_periods: W as u32,
+        // Ideal valves: these tests measure the modulation itself.
+        valve_open_ms: 0.0,
+        valve_close_ms: 0.0,
     }
 }
 
@@ -757,5 +760,71 @@ fn a_cycle_is_fast_and_does_not_allocate() {
         assert_eq!(a.state(), State::Running);
         // Loose: this also runs unoptimised on a shared 2-core machine.
         assert!(per < 5_000.0, "{m:?}: {per} ns per cycle");
+    }
+}
+
+/// With real valves (thrust from `open` after the open command to `close` after the close;
+/// a valve open across a period boundary is not closed in between), the compensated
+/// on-times deliver the demanded impulse: merge the commanded open runs, then each run
+/// delivers `length + close - open`.
+#[test]
+fn valve_delays_are_compensated() {
+    for modulation in [Modulation::Pwm, Modulation::Pwpf] {
+        let mut cfg = config(modulation);
+        cfg.valve_open_ms = 3.0;
+        cfg.valve_close_ms = 2.0;
+        let mut a = Actuator::new(&cfg, PERIOD, MAX, LIMITS);
+        let (open, close) = (3.0e6, 2.0e6);
+        for level in [0.05, 0.15, 0.4, 0.8, 0.97] {
+            let n = 3000u64;
+            let mut delivered = [0.0f64; 8];
+            let mut run: [Option<(f64, f64)>; 8] = [None; 8];
+            let mut running = 0u64;
+            for tick in 0..n {
+                let mut c = SupervisorCommand {
+                    active: 1,
+                    ..SupervisorCommand::default()
+                };
+                c.stamp.tick = tick;
+                for k in 0..8 {
+                    c.nozzle_n[k] = level * MAX[k];
+                }
+                a.on_command(&c, tick);
+                let (v, _) = a.cycle(Stamp {
+                    tick,
+                    ..Stamp::default()
+                });
+                running += u64::from(v.safe == 0);
+                let t0 = tick as f64 * PERIOD as f64;
+                for k in 0..8 {
+                    let on = v.on_ns[k] as f64;
+                    // Close the previous run unless this period continues it from its start.
+                    if let Some((s, e)) = run[k] {
+                        if !(on > 0.0 && (e - t0).abs() < 1.0) {
+                            delivered[k] += ((e - s) + close - open).max(0.0);
+                            run[k] = None;
+                        }
+                    }
+                    if on > 0.0 {
+                        run[k] = Some(match run[k] {
+                            Some((s, _)) => (s, t0 + on),
+                            None => (t0, t0 + on),
+                        });
+                    }
+                }
+            }
+            for k in 0..8 {
+                if let Some((s, e)) = run[k] {
+                    delivered[k] += ((e - s) + close - open).max(0.0);
+                }
+                // The first commands only start the stream (see RESUME_COMMANDS).
+                let want = level * (running * PERIOD) as f64;
+                let err = (delivered[k] - want).abs();
+                assert!(
+                    err <= 2.0 * MIN_ON as f64 + open,
+                    "{modulation:?} level {level} nozzle {k}: delivered {delivered:?} vs {want} (error {err} ns)"
+                );
+            }
+        }
     }
 }

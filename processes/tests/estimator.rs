@@ -8,6 +8,9 @@
 //! release, join) at the tick they happen in. The frames go through an [`Acquisition`]
 //! with a calibration fitted by `calibrate::synthesize`, then into the [`Estimator`].
 
+// Per system and quantity tables: indices are the clearest here.
+#![allow(clippy::needless_range_loop)]
+
 use std::path::Path;
 use std::sync::OnceLock;
 
@@ -74,7 +77,15 @@ fn world_at(plan: &Plan, seg: &Segment, t: f64) -> World {
     seg.state_at(&plan.model, t.min(seg.t1))
 }
 
-fn status(seq: u32, kind: u8, part: usize, arm: usize, table: usize, slot: usize, tick: usize) -> SupervisorStatus {
+fn status(
+    seq: u32,
+    kind: u8,
+    part: usize,
+    arm: usize,
+    table: usize,
+    slot: usize,
+    tick: usize,
+) -> SupervisorStatus {
     SupervisorStatus {
         event_seq: seq,
         event_kind: kind,
@@ -111,8 +122,9 @@ fn build() -> Truth {
         for i in 0..2 {
             bulbs[i] = w.robot.base.transform(model.robot.bulbs[i]);
             for tid in TableId::BOTH {
-                bulbs[2 + 2 * tid.index() + i] =
-                    w.tables[tid.index()].pose.transform(model.table(tid).bulbs[i]);
+                bulbs[2 + 2 * tid.index() + i] = w.tables[tid.index()]
+                    .pose
+                    .transform(model.table(tid).bulbs[i]);
             }
         }
         // The period's mean nozzle thrust, as on-times.
@@ -194,7 +206,15 @@ fn build() -> Truth {
             }
             "pickup" => {
                 let d = before.dock.unwrap();
-                status(seq, event_kind::PICKUP, d.part, d.arm.index(), d.table.index(), 0, tick)
+                status(
+                    seq,
+                    event_kind::PICKUP,
+                    d.part,
+                    d.arm.index(),
+                    d.table.index(),
+                    0,
+                    tick,
+                )
             }
             "release" => {
                 let d = before.dock.unwrap();
@@ -227,9 +247,11 @@ fn build() -> Truth {
         };
         events.push((tick, st));
     }
-    let cal =
-        Calibration::fit(&calibrate::synthesize(&rig, &model.granite), rig.plant.psd.min_sum)
-            .unwrap();
+    let cal = Calibration::fit(
+        &calibrate::synthesize(&rig, &model.granite),
+        rig.plant.psd.min_sum,
+    )
+    .unwrap();
     println!(
         "truth: {} ticks over {:.2} s, {} events, calibration rms {:.4} mm on {} points",
         ticks.len(),
@@ -356,7 +378,11 @@ fn err(e: &Estimate, truth: &[[f64; 6]; 3], s: usize, q: usize) -> f64 {
 }
 
 /// RMS and max of each error over the ticks `keep` accepts.
-fn stats(tr: &Truth, r: &Run, keep: impl Fn(usize, f64) -> bool) -> ([[f64; 6]; 3], [[f64; 6]; 3], usize) {
+fn stats(
+    tr: &Truth,
+    r: &Run,
+    keep: impl Fn(usize, f64) -> bool,
+) -> ([[f64; 6]; 3], [[f64; 6]; 3], usize) {
     let mut s2 = [[0.0; 6]; 3];
     let mut mx = [[0.0f64; 6]; 3];
     let mut n = 0;
@@ -387,10 +413,18 @@ fn shown(q: usize, v: f64) -> f64 {
 }
 
 fn print_table(title: &str, rms: &[[f64; 6]; 3], mx: &[[f64; 6]; 3], n: usize) {
-    println!("{title} ({n} ticks): RMS / max; x, y in mm, theta in deg, vx, vy in mm/s, omega in deg/s");
+    println!(
+        "{title} ({n} ticks): RMS / max; x, y in mm, theta in deg, vx, vy in mm/s, omega in deg/s"
+    );
     println!(
         "  {:3} {:>17} {:>17} {:>17} {:>17} {:>17} {:>17}",
-        "", QUANTITIES[0], QUANTITIES[1], QUANTITIES[2], QUANTITIES[3], QUANTITIES[4], QUANTITIES[5]
+        "",
+        QUANTITIES[0],
+        QUANTITIES[1],
+        QUANTITIES[2],
+        QUANTITIES[3],
+        QUANTITIES[4],
+        QUANTITIES[5]
     );
     for s in 0..3 {
         let cells: Vec<String> = (0..6)
@@ -438,10 +472,17 @@ fn the_l_assembly_is_estimated_within_the_sensor_s_accuracy() {
     let (rms, mx, n) = stats(tr, &r, |_, t| settled(tr, t));
     print_table("L assembly, settled", &rms, &mx, n);
     let (rms_all, mx_all, n_all) = stats(tr, &r, |_, t| t >= START);
-    print_table("L assembly, every tick after the start (docking transients included)", &rms_all, &mx_all, n_all);
+    print_table(
+        "L assembly, every tick after the start (docking transients included)",
+        &rms_all,
+        &mx_all,
+        n_all,
+    );
     // Per phase, for the record.
     for phase in ["S", "PDK", "PDR", "wait"] {
-        let (rp, mp, np) = stats(tr, &r, |k, t| settled(tr, t) && tr.ticks[k].primitive == phase);
+        let (rp, mp, np) = stats(tr, &r, |k, t| {
+            settled(tr, t) && tr.ticks[k].primitive == phase
+        });
         print_table(&format!("  phase {phase}"), &rp, &mp, np);
     }
     println!("counters: {:?}", r.counters);
@@ -463,15 +504,21 @@ fn the_l_assembly_is_estimated_within_the_sensor_s_accuracy() {
     // the noise is real (no estimate is exact), and the bounds catch a filter that lacks
     // the physics: without the known thrust, or without the events, they fail.
     for phase in ["S", "PDK", "PDR", "wait"] {
-        assert!(tr.ticks.iter().filter(|t| t.primitive == phase).count() > 500, "{phase}");
+        assert!(
+            tr.ticks.iter().filter(|t| t.primitive == phase).count() > 500,
+            "{phase}"
+        );
     }
     let mut travel = [0.0f64; 3];
     let mut peak_v = [0.0f64; 3];
     let mut peak_w = [0.0f64; 3];
     for w in tr.ticks.windows(2) {
         for s in 0..3 {
-            travel[s] += DVec2::new(w[1].sys[s][0] - w[0].sys[s][0], w[1].sys[s][1] - w[0].sys[s][1])
-                .length();
+            travel[s] += DVec2::new(
+                w[1].sys[s][0] - w[0].sys[s][0],
+                w[1].sys[s][1] - w[0].sys[s][1],
+            )
+            .length();
             peak_v[s] = peak_v[s].max(DVec2::new(w[1].sys[s][3], w[1].sys[s][4]).length());
             peak_w[s] = peak_w[s].max(w[1].sys[s][5].abs());
         }
@@ -486,8 +533,15 @@ fn the_l_assembly_is_estimated_within_the_sensor_s_accuracy() {
         );
         assert!(travel[s] > 20.0 * POS_MAX, "{} barely moves", NAMES[s]);
         assert!(peak_v[s] > VEL_MAX[s], "{} barely moves", NAMES[s]);
-        assert!(peak_w[s] > 2.0 * RATE_RMS_DEG[s].to_radians(), "{} barely turns", NAMES[s]);
-        assert!(rms[s][0] > 1e-5 && rms[s][3] > 1e-5, "suspiciously exact: is the noise applied?");
+        assert!(
+            peak_w[s] > 2.0 * RATE_RMS_DEG[s].to_radians(),
+            "{} barely turns",
+            NAMES[s]
+        );
+        assert!(
+            rms[s][0] > 1e-5 && rms[s][3] > 1e-5,
+            "suspiciously exact: is the noise applied?"
+        );
     }
     let exceeds = |r: &Run| -> Vec<String> {
         let (rms, mx, _) = stats(tr, r, |_, t| settled(tr, t));
@@ -508,10 +562,33 @@ fn the_l_assembly_is_estimated_within_the_sensor_s_accuracy() {
         }
         out
     };
-    let no_thrust = run(tr, 1, f64::INFINITY, |_, _, _| {}, |_, _, _| {}, Feed { valves: false, ..FULL });
-    let no_events = run(tr, 1, f64::INFINITY, |_, _, _| {}, |_, _, _| {}, Feed { events: false, ..FULL });
+    let no_thrust = run(
+        tr,
+        1,
+        f64::INFINITY,
+        |_, _, _| {},
+        |_, _, _| {},
+        Feed {
+            valves: false,
+            ..FULL
+        },
+    );
+    let no_events = run(
+        tr,
+        1,
+        f64::INFINITY,
+        |_, _, _| {},
+        |_, _, _| {},
+        Feed {
+            events: false,
+            ..FULL
+        },
+    );
     let (a, b) = (exceeds(&no_thrust), exceeds(&no_events));
-    println!("without the thrust input the bounds fail for: {}", a.join(", "));
+    println!(
+        "without the thrust input the bounds fail for: {}",
+        a.join(", ")
+    );
     println!("without the events the bounds fail for: {}", b.join(", "));
     assert!(!a.is_empty() && !b.is_empty());
     // Every system valid after the first fix, every event applied.
@@ -541,7 +618,12 @@ fn the_l_assembly_is_estimated_within_the_sensor_s_accuracy() {
             }
             let nees = nees / m as f64;
             line += &format!(" {}={nees:.2}", QUANTITIES[q]);
-            assert!(nees > 0.05 && nees < 10.0, "{} {}: mean normalized error {nees}", NAMES[s], QUANTITIES[q]);
+            assert!(
+                nees > 0.05 && nees < 10.0,
+                "{} {}: mean normalized error {nees}",
+                NAMES[s],
+                QUANTITIES[q]
+            );
         }
         println!("{}: mean normalized squared error{line}", NAMES[s]);
     }
@@ -552,7 +634,14 @@ fn the_l_assembly_is_estimated_within_the_sensor_s_accuracy() {
 fn late_announcements_still_give_a_good_estimate() {
     let tr = truth();
     let delay = 2;
-    let r = run(tr, 2, f64::INFINITY, |_, _, _| {}, |_, _, _| {}, Feed { delay, ..FULL });
+    let r = run(
+        tr,
+        2,
+        f64::INFINITY,
+        |_, _, _| {},
+        |_, _, _| {},
+        Feed { delay, ..FULL },
+    );
     // Until a pickup or a release is announced the estimator's systems are the old ones
     // (a part of 0.15 kg counted on the wrong side moves a centre of mass by mm): those
     // ticks compare different definitions and are left out.
@@ -605,14 +694,19 @@ fn dropouts_grow_the_covariance_and_the_estimate_recovers() {
         FULL,
     );
     let at = |t: f64| ((t / DT).round() as usize).min(r.est.len() - 1);
-    for (name, w, systems) in [("bulb 0", one, vec![RS]), ("all bulbs", all, vec![RS, MS, AS])] {
+    for (name, w, systems) in [
+        ("bulb 0", one, vec![RS]),
+        ("all bulbs", all, vec![RS, MS, AS]),
+    ] {
         let (k0, k1) = (at(w.0 - DT), at(w.1 - DT));
         let k2 = at(w.1 + 1.0);
         for &s in &systems {
             let (e0, e1, e2) = (&r.est[k0], &r.est[k1], &r.est[k2]);
             let vp = |e: &Estimate| e.var[s][0] + e.var[s][1];
             let va = |e: &Estimate| e.var[s][2];
-            let during = (k0..=k1).map(|k| pos_err(&r.est[k], &tr.ticks[k], s)).fold(0.0, f64::max);
+            let during = (k0..=k1)
+                .map(|k| pos_err(&r.est[k], &tr.ticks[k], s))
+                .fold(0.0, f64::max);
             let during_a = (k0..=k1)
                 .map(|k| err(&r.est[k], &tr.ticks[k].sys, s, 2).abs())
                 .fold(0.0, f64::max);
@@ -682,9 +776,16 @@ fn an_outlier_burst_is_rejected_and_counted() {
         },
         FULL,
     );
-    println!("outlier burst: {corrupted} readings corrupted, {} rejected as outliers", r.counters.outliers);
+    println!(
+        "outlier burst: {corrupted} readings corrupted, {} rejected as outliers",
+        r.counters.outliers
+    );
     assert!(r.counters.outliers >= corrupted, "{:?}", r.counters);
-    assert!(r.counters.outliers <= corrupted + 5, "few good readings rejected: {:?}", r.counters);
+    assert!(
+        r.counters.outliers <= corrupted + 5,
+        "few good readings rejected: {:?}",
+        r.counters
+    );
     let k0 = (burst.0 / DT).round() as usize;
     let k1 = (burst.1 / DT).round() as usize + 50;
     for k in k0..k1 {
@@ -736,11 +837,20 @@ fn non_finite_inputs_are_rejected_and_never_propagated() {
     assert!(r.acq_rejected >= n / 7 + n / 11 - 2);
     assert!(r.counters.rejected >= n / 13 + n / 17 + n / 19 - 3);
     for (k, e) in r.est.iter().enumerate() {
-        assert!(e.x.iter().flatten().chain(e.xd.iter().flatten()).all(|v| v.is_finite()));
+        assert!(e
+            .x
+            .iter()
+            .flatten()
+            .chain(e.xd.iter().flatten())
+            .all(|v| v.is_finite()));
         assert!(e.var.iter().flatten().all(|v| v.is_finite()));
         if tr.ticks[k].t >= START {
             for s in 0..3 {
-                assert!(pos_err(e, &tr.ticks[k], s) < POS_MAX, "tick {k} {}", NAMES[s]);
+                assert!(
+                    pos_err(e, &tr.ticks[k], s) < POS_MAX,
+                    "tick {k} {}",
+                    NAMES[s]
+                );
             }
         }
     }
@@ -772,7 +882,6 @@ fn joint_rates_follow_the_self_motion() {
     );
     assert!(rms < 0.01 && mx < 0.03 && peak > 0.05);
 }
-
 
 /// Other noise draws: the same bounds, with room to spare.
 #[test]
@@ -834,7 +943,60 @@ fn the_estimate_as_a_world_has_the_estimated_systems() {
         assert_eq!(w.holders, r.estimator.holders().0);
         println!(
             "t = {t_end} s ({}): RS from the world {:.4} {:.4}, truth {:.4} {:.4}",
-            tr.ticks[k].primitive, s.rs.com.x, s.rs.com.y, tr.ticks[k].sys[RS][0], tr.ticks[k].sys[RS][1]
+            tr.ticks[k].primitive,
+            s.rs.com.x,
+            s.rs.com.y,
+            tr.ticks[k].sys[RS][0],
+            tr.ticks[k].sys[RS][1]
         );
+    }
+}
+
+#[test]
+fn zz_plant_closed_loop() {
+    let rig = RigConfig::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/rig.toml")).unwrap();
+    let sc = Scenario::from_file(&rig.resolve(&rig.scenario)).unwrap();
+    let r = float_processes::closed_loop::run(&sc, &rig, 12000, 1).unwrap();
+    let m = &sc.model;
+    let docks: Vec<f64> = r.log.iter().filter(|l| l.event.starts_with("dock")).map(|l| l.t).collect();
+    let events: Vec<f64> = r.log.iter().filter(|l| l.event.starts_with("dock") || l.event.starts_with("pickup") || l.event.starts_with("release") || l.event.starts_with("join")).map(|l| l.t).collect();
+    println!("docks {docks:?} events {events:?}");
+    for settle in [0.0, 0.5, 1.0] {
+        let mut s2 = [[0.0; 6]; 3];
+        let mut mx = [[0.0f64; 6]; 3];
+        let mut n = 0;
+        for (t, e, w, _) in &r.trace {
+            if *t < 1.0 || docks.iter().any(|d| *t >= *d - 0.02 && *t < d + settle) || events.iter().any(|d| *t >= *d - 0.02 && *t < d + 0.03) {
+                continue;
+            }
+            let s = w.systems(m);
+            let truth = [
+                [s.rs.com.x, s.rs.com.y, s.rs.theta, s.rs.v.x, s.rs.v.y, s.rs.omega],
+                [s.ms.com.x, s.ms.com.y, s.ms.theta, s.ms.v.x, s.ms.v.y, s.ms.omega],
+                [s.as_.com.x, s.as_.com.y, s.as_.theta, s.as_.v.x, s.as_.v.y, s.as_.omega],
+            ];
+            n += 1;
+            for i in 0..3 {
+                for q in 0..6 {
+                    let d = err(e, &truth, i, q);
+                    s2[i][q] += d * d;
+                    mx[i][q] = mx[i][q].max(d.abs());
+                }
+            }
+        }
+        let rms = s2.map(|r| r.map(|v| (v / n as f64).sqrt()));
+        print_table(&format!("plant closed loop, {settle} s after docks excluded"), &rms, &mx, n);
+    }
+    println!("done {} failure {:?}", r.done, r.failure);
+    for (t, e, w, _) in &r.trace {
+        let s = w.systems(m);
+        let ex = ((e.x[1][0] - s.ms.com.x).powi(2) + (e.x[1][1] - s.ms.com.y).powi(2)).sqrt();
+        let ew = (e.xd[1][2] - s.ms.omega).to_degrees();
+        let erx = ((e.x[0][0] - s.rs.com.x).powi(2) + (e.x[0][1] - s.rs.com.y).powi(2)).sqrt();
+        let erw = (e.xd[0][2] - s.rs.omega).to_degrees();
+        if *t > 1.0 && (ew.abs() > 0.4 || erw.abs() > 0.6) {
+            println!("  RS omega err {erw:.3} true {:.3} q {:?}", s.rs.omega.to_degrees(), w.robot.qd);
+            println!("t {t:.2} MS pos err {:.3} mm omega err {ew:.3} deg/s  RS pos err {:.3} mm valid {} dock {:?}", ex * 1e3, erx*1e3, e.valid, w.dock.map(|d| d.table));
+        }
     }
 }

@@ -203,25 +203,35 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Sub<T> {
     }
 
     /// Blocks until a sample is buffered or `timeout` passes; returns whether one is.
+    ///
+    /// A notification can be left over from a sample already taken with `try_recv`, so a
+    /// wake-up is only believed when a sample is there; otherwise it waits again for the
+    /// rest of the timeout.
     pub fn wait(&self, timeout: Duration) -> Result<bool, IpcError> {
-        if self
-            .subscriber
-            .has_samples()
-            .map_err(|e| err(format!("poll {}", self.service), e))?
-        {
-            let _ = self.listener.try_wait(|_| {});
-            return Ok(true);
+        let deadline = std::time::Instant::now() + timeout;
+        loop {
+            if self
+                .subscriber
+                .has_samples()
+                .map_err(|e| err(format!("poll {}", self.service), e))?
+            {
+                let _ = self.listener.try_wait(|_| {});
+                return Ok(true);
+            }
+            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            if left.is_zero() {
+                return Ok(false);
+            }
+            match self.listener.timed_wait(|_| {}, left) {
+                Ok(_) => {}
+                // A signal (SIGTERM from `float up`) interrupts the wait: not an error, the
+                // caller checks the termination flag.
+                Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => {
+                    return Ok(false)
+                }
+                Err(e) => return Err(err(format!("wait on {}", self.service), e)),
+            }
         }
-        match self.listener.timed_wait(|_| {}, timeout) {
-            Ok(_) => {}
-            // A signal (SIGTERM from `float up`) interrupts the wait: not an error, the
-            // caller checks the termination flag.
-            Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => return Ok(false),
-            Err(e) => return Err(err(format!("wait on {}", self.service), e)),
-        }
-        self.subscriber
-            .has_samples()
-            .map_err(|e| err(format!("poll {}", self.service), e))
     }
 }
 

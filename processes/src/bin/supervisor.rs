@@ -77,6 +77,16 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
                 }
                 if last_enc.stamp.tick != est.stamp.tick {
                     h.stale += 1;
+                    if h.stale < 5 {
+                        eprintln!(
+                            "supervisor: estimate of tick {} (sent {}) but switches of tick {} (sent {}), now {}",
+                            est.stamp.tick,
+                            est.stamp.sent_ns,
+                            last_enc.stamp.tick,
+                            last_enc.stamp.sent_ns,
+                            ipc::now_ns()
+                        );
+                    }
                 }
             }
             let mut cmd = sup.update(&est, &last_enc);
