@@ -59,7 +59,8 @@ impl Recorder {
         let mut systems = f("systems.csv")?;
         writeln!(systems, "{}", float_shared::output::SYSTEMS_HEADER)?;
         let mut thrust = f("thrust.csv")?;
-        writeln!(thrust, "t,i1x,i1y,i2x,i2y")?;
+        // Average thrust force of each quad-thruster in F over the tick starting at t (N).
+        writeln!(thrust, "t,f1x,f1y,f2x,f2y")?;
         let log = LogWriter::new(f("boundary.bin")?)?;
         Ok(Self {
             bodies,
@@ -264,22 +265,23 @@ fn tick_loop(
         if let Some(r) = rec.as_deref_mut() {
             r.log.write(&Record::Servos(servos))?;
             r.log.write(&Record::Valves(valves))?;
-            let th = tr.thrust;
-            writeln!(
-                r.thrust,
-                "{},{},{},{},{}",
-                sim.time(),
-                th[0][0],
-                th[0][1],
-                th[1][0],
-                th[1][1]
-            )?;
         }
+        let t_tick = sim.time();
         sim.step(&valves, &servos)
             .map_err(|e| anyhow::anyhow!("tick {tick}: {e}"))?;
+        if let Some(r) = rec.as_deref_mut() {
+            // The thrust applied over the tick just integrated.
+            let th = sim.truth().thrust;
+            writeln!(
+                r.thrust,
+                "{t_tick},{},{},{},{}",
+                th[0][0], th[0][1], th[1][0], th[1][1]
+            )?;
+        }
         // The scenario has ended (the supervisor's status of this tick came before its
         // command): stop ticking, so the record ends at the same tick in every run.
-        if status_sub.drain()?.iter().any(|s| s.state >= 2) {
+        let sts = status_sub.drain()?;
+        if sts.iter().any(|s| s.state >= 2) {
             if let Some(r) = rec.as_deref_mut() {
                 r.flush()?;
             }

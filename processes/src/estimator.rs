@@ -31,8 +31,8 @@
 //! - While RS is docked with a table the two are one rigid body: the state is
 //!   `[cx, cy, theta0, vx, vy, L, rx, ry, rtheta]`, the combined centre of mass, the base
 //!   angle, the combined twist (velocity and angular momentum about the combined centre
-//!   of mass), and the pose of the table frame in the base frame (constant but
-//!   estimated). All four bulbs are fused into it. At the DOCK announcement the two free
+//!   of mass), and the pose of the table frame in the link-3 frame of the docked arm
+//!   (constant but//!   estimated). All four bulbs are fused into it. At the DOCK announcement the two free
 //!   filters merge: the latch centres the table on the contact, so the relative pose
 //!   starts at the one the joint angles give (gripper frame on the grasp frame, or the
 //!   held part on the slot, within [`EstimatorOptions::dock_pose_sigma`]; the estimates'
@@ -43,7 +43,14 @@
 //!   not know. At PICKUP and RELEASE the membership changes and the body splits again:
 //!   positions are continuous, each system's centre of mass is recomputed from its new
 //!   members and its velocity is the rigid field's there (no body changes velocity).
-//!   JOIN changes the membership inside RS only.
+//!   JOIN changes the membership inside RS only. The joints are not assumed locked
+//!   while docked: the table is a heavier link 3 of the docked arm (as the plant models
+//!   it), and the base turns by Eq. (6) with the table in that link, so the servos'
+//!   give at the impact is followed from the encoders.
+//! - A capture seen in the encoder frame (`latched` rising for an arm) docks at once,
+//!   with the table and the part inferred from the estimated poses (the nearest grasp
+//!   frame to an empty gripper, or the nearest free slot to a held part); the
+//!   supervisor's DOCK announcement that follows confirms it.
 //! - An event is taken to happen at the time of its `event_tick`
 //!   ([`Estimator::set_supervisor`]).
 //! - Process noise: `accel_noise` and `angular_noise` as white accelerations, plus a
@@ -64,8 +71,8 @@
 //! system whose data is stale, older than `max_age_ms`, or that is not initialized).
 
 use float_shared::geom::{cross, perp, rotate, Pose, Twist};
-use float_shared::kinematics::{self, NJ};
-use float_shared::model::{ArmId, MassProps, Model, TableId};
+use float_shared::kinematics::{self, RobotInertia, NB, NJ};
+use float_shared::model::{ArmId, MassProps, Model, RobotModel, TableId};
 use float_shared::rig::{EstimatorConfig, RigConfig};
 use float_shared::scenario::Scenario;
 use float_shared::wire::{
@@ -134,7 +141,7 @@ pub struct EstimatorOptions {
     /// initial rates are the mean): `(m/s, rad/s)`. Default (0.02, 2 deg/s).
     pub initial_rate_sigma: (f64, f64),
     /// Process noise of the joint filters: white angular acceleration
-    /// (rad/s^2 / sqrt(Hz)). Default 1.
+    /// (rad/s^2 / sqrt(Hz)). Default 0.1.
     pub joint_accel_noise: f64,
     /// Largest plausible joint motion between two encoder frames (rad per s): faster
     /// jumps are rejected. Default 20.
@@ -159,7 +166,7 @@ impl Default for EstimatorOptions {
             dock_rate_sigma: (0.002, 0.2f64.to_radians()),
             dock_pose_sigma: (0.0005, 0.1f64.to_radians()),
             initial_rate_sigma: (0.02, 2f64.to_radians()),
-            joint_accel_noise: 1.0,
+            joint_accel_noise: 0.1,
             max_joint_rate: 20.0,
             reset_after: 50,
             coast_noise_scale: 0.2,
@@ -220,6 +227,8 @@ struct Free {
 #[derive(Debug, Clone)]
 struct Pair {
     table: TableId,
+    /// The arm whose link 3 holds the table.
+    arm: ArmId,
     x: V9,
     p: M9,
 }
@@ -234,6 +243,8 @@ struct PairGeo {
     m_t: f64,
     com_t: DVec2,
     i_t: f64,
+    /// The link-3 frame of the docked arm in the base frame.
+    link3: Pose,
 }
 
 impl PairGeo {
@@ -244,6 +255,10 @@ impl PairGeo {
     fn rho(&self, r: &Pose) -> DVec2 {
         (self.rho_r * self.m_r + r.transform(self.com_t) * self.m_t) / self.mass()
     }
+    /// The table frame in the base frame for the pair's state.
+    fn rel(&self, x: &V9) -> Pose {
+        self.link3.compose(&rel_pose(x))
+    }
     fn inertia(&self, r: &Pose) -> f64 {
         let c = self.rho(r);
         self.h_r
@@ -253,6 +268,7 @@ impl PairGeo {
     }
 }
 
+/// The table frame in the link-3 frame of the docked arm, from the pair's state.
 fn rel_pose(x: &V9) -> Pose {
     Pose::new(x[6], x[7], x[8])
 }
@@ -604,7 +620,7 @@ impl Estimator {
         }
     }
 
-    fn pair_geo(&self, t: TableId, q: &[f64; NJ]) -> PairGeo {
+    fn pair_geo(&self, t: TableId, arm: ArmId, q: &[f64; NJ]) -> PairGeo {
         let (rho_r, m_r, h_r) = self.robot_geo(q);
         let mp = self.table_geo(t);
         PairGeo {
@@ -614,6 +630,17 @@ impl Estimator {
             m_t: mp.mass,
             com_t: mp.com,
             i_t: mp.inertia,
+            link3: kinematics::link_frames(&self.model.robot, q)[3 * arm.index() + 2],
+        }
+    }
+
+    /// The docked pair's model with the current membership.
+    fn pair_model(&self, t: TableId, arm: ArmId) -> PairModel<'_> {
+        PairModel {
+            robot: &self.model.robot,
+            arm,
+            ri: self.members.robot_inertia(&self.model),
+            mp_t: self.table_geo(t),
         }
     }
 
@@ -827,7 +854,7 @@ impl Estimator {
         let u = unit_of_table(table);
         match (self.free[RS].take(), self.free[u].take()) {
             (Some(r), Some(t)) => {
-                let geo = self.pair_geo(table, &q);
+                let geo = self.pair_geo(table, arm, &q);
                 let mut x12 = SVector::<f64, 12>::zeros();
                 x12.fixed_rows_mut::<6>(0).copy_from(&r.x);
                 x12.fixed_rows_mut::<6>(6).copy_from(&t.x);
@@ -838,7 +865,15 @@ impl Estimator {
                 let near = (r_est.p - r_kin.p).length() < 0.02
                     && float_shared::geom::wrap_angle(r_est.theta - r_kin.theta).abs() < 0.1;
                 let rel = near.then_some(r_kin);
-                let f = |x: &SVector<f64, 12>| merge(&geo, x, rel);
+                // The state holds the table frame in the link-3 frame.
+                let f = |x: &SVector<f64, 12>| {
+                    let mut y = merge(&geo, x, rel);
+                    let a = geo.link3.inverse().compose(&rel_pose(&y));
+                    y[6] = a.p.x;
+                    y[7] = a.p.y;
+                    y[8] = a.theta;
+                    y
+                };
                 let x9 = f(&x12);
                 let j = jacobian(&x12, f);
                 let mut p12 = SMatrix::<f64, 12, 12>::zeros();
@@ -847,7 +882,7 @@ impl Estimator {
                 let mut p9 = j * p12 * j.transpose();
                 let (sv, sw) = self.opts.dock_rate_sigma;
                 let (sp, sa) = self.opts.dock_pose_sigma;
-                let inertia = geo.inertia(&rel_pose(&x9));
+                let inertia = geo.inertia(&geo.rel(&x9));
                 p9[(3, 3)] += sv * sv;
                 p9[(4, 4)] += sv * sv;
                 p9[(5, 5)] += (sw * inertia).powi(2);
@@ -858,6 +893,7 @@ impl Estimator {
                 if all_finite(&x9) && all_finite_m(&p9) {
                     self.pair = Some(Pair {
                         table,
+                        arm,
                         x: x9,
                         p: p9,
                     });
@@ -964,11 +1000,28 @@ impl Estimator {
         let q = self.q_meas;
         match self.pair.take() {
             Some(pair) => {
-                let before = self.pair_geo(pair.table, &q);
+                let qd = self.joints.map(|j| j.qd);
+                let before = self.pair_model(pair.table, pair.arm);
+                let (ri_before, mp_before) = (before.ri, before.mp_t);
                 change(&mut self.members);
                 self.members.dock = None;
-                let after = self.pair_geo(pair.table, &q);
-                let f = |x: &V9| split(&before, &after, x);
+                let ri_after = self.members.robot_inertia(&self.model);
+                let mp_after = self.table_geo(pair.table);
+                let pm = PairModel {
+                    robot: &self.model.robot,
+                    arm: pair.arm,
+                    ri: ri_before,
+                    mp_t: mp_before,
+                };
+                // The bodies' motion from the pair (old members); the systems' from the
+                // new members: momentum about each new centre of mass.
+                let f = |x: &V9| {
+                    let (frames, table, ttw) = pair_frames(&pm, x, &q, &qd);
+                    let y = systems_of(&frames, &table, &ttw, &ri_after, &mp_after);
+                    SVector::<f64, 12>::from_column_slice(&[
+                        y[0], y[1], y[2], y[3], y[4], y[5], y[7], y[8], y[9], y[10], y[11], y[12],
+                    ])
+                };
                 let x12 = f(&pair.x);
                 let j = jacobian(&pair.x, f);
                 let p12 = j * pair.p * j.transpose();
@@ -1235,18 +1288,26 @@ impl Estimator {
         }
         // The docked pair.
         if let Some(pair) = self.pair.as_ref() {
-            let geo = self.pair_geo(pair.table, &q_now);
+            // The table is a heavier link 3: the base turns by Eq. (6) with the joints'
+            // motion (the servos give way at the impact).
+            let pm = self.pair_model(pair.table, pair.arm);
+            let ri = pm.inertia(&rel_pose(&pair.x));
+            let fr = kinematics::free_base_rates(&self.model.robot, &ri, &q_mid, &qd_avg, 0.0);
+            let (rho, mass, inertia, w_int) = (
+                fr.posture.rs_com,
+                fr.posture.mass,
+                fr.posture.inertia,
+                fr.omega0,
+            );
             let (mut x, mut p) = (pair.x, pair.p);
-            let r = rel_pose(&x);
-            let inertia = geo.inertia(&r);
-            let rho = geo.rho(&r);
-            let theta_mid = x[2] + 0.5 * dt * x[5] / inertia;
-            let push = self.push(ta, tb, theta_mid, rho, geo.mass(), inertia);
+            let theta_mid = x[2] + 0.5 * dt * (x[5] / inertia + w_int);
+            let push = self.push(ta, tb, theta_mid, rho, mass, inertia);
             let mut fm = M9::identity();
             fm[(0, 3)] = dt;
             fm[(1, 4)] = dt;
             fm[(2, 5)] = dt / inertia;
             x = fm * x;
+            x[2] += w_int * dt;
             x[0] += push.dc.x;
             x[1] += push.dc.y;
             x[2] += push.dth;
@@ -1270,8 +1331,8 @@ impl Estimator {
             qm[(8, 8)] = 1e-9 * dt;
             p = fm * p * fm.transpose() + qm;
             symmetrize(&mut p);
-            let table = pair.table;
-            self.pair = Some(Pair { table, x, p });
+            let (table, arm) = (pair.table, pair.arm);
+            self.pair = Some(Pair { table, arm, x, p });
         }
     }
 
@@ -1446,12 +1507,12 @@ impl Estimator {
     }
 
     fn measure_pair(&mut self, z: &[Option<(DVec2, f64)>; MAX_BULBS], t: u64) {
-        let Some(table) = self.members.dock.map(|d| d.table) else {
+        let Some((table, arm)) = self.members.dock.map(|d| (d.table, d.arm)) else {
             return;
         };
         let u = unit_of_table(table);
         let q = self.q_meas;
-        let geo = self.pair_geo(table, &q);
+        let geo = self.pair_geo(table, arm, &q);
         let rb = self.model_bulbs(RS);
         let tb = self.model_bulbs(u);
         let ids = [
@@ -1471,13 +1532,14 @@ impl Estimator {
                     let r = base.inverse().compose(&tp);
                     let rho = geo.rho(&r);
                     let cm = base.transform(rho);
+                    let in_link3 = geo.link3.inverse().compose(&r);
                     let mut x = V9::zeros();
                     x[0] = cm.x;
                     x[1] = cm.y;
                     x[2] = base.theta;
-                    x[6] = r.p.x;
-                    x[7] = r.p.y;
-                    x[8] = r.theta;
+                    x[6] = in_link3.p.x;
+                    x[7] = in_link3.p.y;
+                    x[8] = in_link3.theta;
                     let s = a.1.max(b.1).max(c.1).max(d.1);
                     let (sv, sw) = self.opts.initial_rate_sigma;
                     let mut p = M9::zeros();
@@ -1490,7 +1552,7 @@ impl Estimator {
                     p[(4, 4)] = sv * sv;
                     p[(5, 5)] = (sw * geo.inertia(&r)).powi(2);
                     if all_finite(&x) {
-                        self.pair = Some(Pair { table, x, p });
+                        self.pair = Some(Pair { table, arm, x, p });
                         self.last_seen[RS] = Some(t);
                         self.last_seen[u] = Some(t);
                         self.counters.bulbs_used += 4;
@@ -1500,7 +1562,7 @@ impl Estimator {
             return;
         };
         let h = |x: &V9, k: usize| -> DVec2 {
-            let r = rel_pose(x);
+            let r = geo.rel(x);
             let rho = geo.rho(&r);
             let local = if k < 2 { rb[k] } else { r.transform(tb[k - 2]) };
             DVec2::new(x[0], x[1]) + rotate(x[2], local - rho)
@@ -1543,7 +1605,7 @@ impl Estimator {
             self.reject_run[RS] += 1;
         }
         if all_finite(&x) && all_finite_m(&p) {
-            self.pair = Some(Pair { table, x, p });
+            self.pair = Some(Pair { table, arm, x, p });
         } else {
             self.pair = None;
             self.counters.resets += 1;
@@ -1560,7 +1622,7 @@ impl Estimator {
                     new.x[5] = old.x[5];
                     new.p[(3, 3)] = old.p[(3, 3)] + sv * sv;
                     new.p[(4, 4)] = old.p[(4, 4)] + sv * sv;
-                    new.p[(5, 5)] = old.p[(5, 5)] + (sw * geo.inertia(&rel_pose(&old.x))).powi(2);
+                    new.p[(5, 5)] = old.p[(5, 5)] + (sw * geo.inertia(&geo.rel(&old.x))).powi(2);
                 }
                 self.counters.resets += 1;
                 self.reject_run[RS] = 0;
@@ -1653,9 +1715,15 @@ impl Estimator {
             var[u][5] = f.p[(5, 5)] / (inertia * inertia);
         }
         if let Some(pair) = self.pair.as_ref() {
-            let geo = self.pair_geo(pair.table, &q);
+            let pm = self.pair_model(pair.table, pair.arm);
             let u = unit_of_table(pair.table);
-            let f = |x: &V9| pair_outputs(&geo, x);
+            let f = |x: &V9| {
+                let (frames, table, ttw) = pair_frames(&pm, x, &q, &qd);
+                let y = systems_of(&frames, &table, &ttw, &pm.ri, &pm.mp_t);
+                SVector::<f64, 12>::from_column_slice(&[
+                    y[0], y[1], y[2], y[3], y[4], y[6], y[7], y[8], y[9], y[10], y[11], y[13],
+                ])
+            };
             let y = f(&pair.x);
             let j = jacobian(&pair.x, f);
             let py = j * pair.p * j.transpose();
@@ -1763,48 +1831,102 @@ fn merge(geo: &PairGeo, x: &SVector<f64, 12>, rel: Option<Pose>) -> V9 {
     V9::from_column_slice(&[c.x, c.y, th0, v.x, v.y, l, r.p.x, r.p.y, r.theta])
 }
 
-/// The two free units `[robot 6, table 6]` from the pair: the base and table frames from
-/// the geometry `before` the membership change, the centres of mass and inertias from
-/// the geometry `after`; the velocities are the rigid field's.
-fn split(before: &PairGeo, after: &PairGeo, x: &V9) -> SVector<f64, 12> {
-    let r = rel_pose(x);
-    let c = DVec2::new(x[0], x[1]);
-    let v = DVec2::new(x[3], x[4]);
-    let th0 = x[2];
-    let omega = x[5] / before.inertia(&r);
-    let field = Twist { v, omega };
+/// The docked pair's model: the robot with the table as part of link 3 of `arm`.
+struct PairModel<'a> {
+    robot: &'a RobotModel,
+    arm: ArmId,
+    /// The robot's bodies (held parts in link 3), without the table.
+    ri: RobotInertia,
+    /// The table system in its frame.
+    mp_t: MassProps,
+}
+
+impl PairModel<'_> {
+    /// The bodies with the table (frame at `a` in link 3) lumped into link 3.
+    fn inertia(&self, a: &Pose) -> RobotInertia {
+        let mut ri = self.ri;
+        let b = 3 + 3 * self.arm.index();
+        ri.bodies[b] = ri.bodies[b].combine(&self.mp_t.transformed(a));
+        ri
+    }
+}
+
+/// The robot's body frames and twists, and the table frame and its twist (at its
+/// origin), from the pair's state and the joint angles and rates: the base rate from the
+/// angular momentum by Eq. (6), the base velocity from the centre of mass's (Eqs. 2-3).
+fn pair_frames(
+    pm: &PairModel,
+    x: &V9,
+    q: &[f64; NJ],
+    qd: &[f64; NJ],
+) -> ([(Pose, Twist); NB], Pose, Twist) {
+    let a = rel_pose(x);
+    let ri = pm.inertia(&a);
+    let fr = kinematics::free_base_rates(pm.robot, &ri, q, qd, x[5]);
+    let theta0 = x[2];
     let base = Pose {
-        p: c - rotate(th0, before.rho(&r)),
-        theta: th0,
+        p: DVec2::new(x[0], x[1]) - rotate(theta0, fr.posture.rs_com),
+        theta: theta0,
     };
-    let table = base.compose(&r);
-    let cr = base.transform(after.rho_r);
-    let ct = table.transform(after.com_t);
-    let vr = field.velocity_at(cr - c);
-    let vt = field.velocity_at(ct - c);
-    SVector::<f64, 12>::from_column_slice(&[
-        cr.x,
-        cr.y,
-        th0,
-        vr.x,
-        vr.y,
-        after.h_r * omega,
+    let twist = Twist {
+        v: DVec2::new(x[3], x[4]) + rotate(theta0, fr.v_rel),
+        omega: fr.omega0,
+    };
+    let frames = kinematics::body_frames(pm.robot, &base, &twist, q, qd);
+    let (l3, tw3) = frames[3 + 3 * pm.arm.index()];
+    let table = l3.compose(&a);
+    let ttw = tw3.shifted(table.p - l3.p);
+    (frames, table, ttw)
+}
+
+/// RS and a table system from the bodies' motion: `[c_rs, theta0, v_rs, L_rs, omega0,
+/// c_t, theta_t, v_t, L_t, omega_t]`, the angular momenta about each centre of mass.
+fn systems_of(
+    frames: &[(Pose, Twist); NB],
+    table: &Pose,
+    ttw: &Twist,
+    ri: &RobotInertia,
+    mp_t: &MassProps,
+) -> SVector<f64, 14> {
+    let mut m = 0.0;
+    let mut c = DVec2::ZERO;
+    let mut pm = DVec2::ZERO;
+    let mut coms = [DVec2::ZERO; NB];
+    let mut vels = [DVec2::ZERO; NB];
+    for b in 0..NB {
+        let (pose, tw) = frames[b];
+        let mp = &ri.bodies[b];
+        coms[b] = pose.transform(mp.com);
+        vels[b] = tw.velocity_at(coms[b] - pose.p);
+        m += mp.mass;
+        c += coms[b] * mp.mass;
+        pm += vels[b] * mp.mass;
+    }
+    c /= m;
+    let v = pm / m;
+    let l: f64 = (0..NB)
+        .map(|b| {
+            let mp = &ri.bodies[b];
+            mp.mass * cross(coms[b] - c, vels[b] - v) + mp.inertia * frames[b].1.omega
+        })
+        .sum();
+    let ct = table.transform(mp_t.com);
+    let vt = ttw.velocity_at(ct - table.p);
+    SVector::<f64, 14>::from_column_slice(&[
+        c.x,
+        c.y,
+        frames[0].0.theta,
+        v.x,
+        v.y,
+        l,
+        frames[0].1.omega,
         ct.x,
         ct.y,
         table.theta,
         vt.x,
         vt.y,
-        after.i_t * omega,
-    ])
-}
-
-/// RS and the docked table's `[x, y, theta, vx, vy, omega]` from the pair's state.
-fn pair_outputs(geo: &PairGeo, x: &V9) -> SVector<f64, 12> {
-    let same = split(geo, geo, x);
-    let omega = x[5] / geo.inertia(&rel_pose(x));
-    SVector::<f64, 12>::from_column_slice(&[
-        same[0], same[1], same[2], same[3], same[4], omega, same[6], same[7], same[8], same[9],
-        same[10], omega,
+        mp_t.inertia * ttw.omega,
+        ttw.omega,
     ])
 }
 
@@ -1857,50 +1979,54 @@ mod tests {
     fn merge_then_split_conserves_momentum_and_the_poses() {
         let sc = scenario();
         let e = Estimator::new(&sc, &EstimatorConfig::default());
-        let geo = e.pair_geo(TableId::Material, &sc.initial.robot.q);
+        let q = sc.initial.robot.q;
+        let geo = e.pair_geo(TableId::Material, ArmId::A, &q);
+        let pm = e.pair_model(TableId::Material, ArmId::A);
         let x12 = SVector::<f64, 12>::from_column_slice(&[
             1.0, 0.8, 0.3, 0.01, -0.02, 0.05, 1.6, 1.2, -0.2, -0.003, 0.004, -0.01,
         ]);
-        let x9 = merge(&geo, &x12, None);
-        // Momentum of the parts before = of the whole after.
-        let m = geo.mass();
-        let p_before = DVec2::new(x12[3], x12[4]) * geo.m_r + DVec2::new(x12[9], x12[10]) * geo.m_t;
-        assert!((DVec2::new(x9[3], x9[4]) * m - p_before).length() < 1e-12);
-        // Splitting without a membership change keeps the frames where they were.
-        let back = split(&geo, &geo, &x9);
-        for k in [0, 1, 2, 6, 7, 8] {
-            assert!(
-                (back[k] - x12[k]).abs() < 1e-12,
-                "{k}: {} vs {}",
-                back[k],
-                x12[k]
-            );
-        }
-        // And the angular momentum about the origin is the same before and after.
-        let lo = |c: DVec2, v: DVec2, l: f64, mass: f64| l + mass * cross(c, v);
-        let l_before = lo(
+        let mut x9 = merge(&geo, &x12, None);
+        let a = geo.link3.inverse().compose(&rel_pose(&x9));
+        x9[6] = a.p.x;
+        x9[7] = a.p.y;
+        x9[8] = a.theta;
+        // Linear momentum and angular momentum about the origin of F.
+        let totals = |c1: DVec2, v1: DVec2, l1: f64, c2: DVec2, v2: DVec2, l2: f64| {
+            let p = v1 * geo.m_r + v2 * geo.m_t;
+            (
+                p,
+                l1 + geo.m_r * cross(c1, v1) + l2 + geo.m_t * cross(c2, v2),
+            )
+        };
+        let (p0, l0) = totals(
             DVec2::new(x12[0], x12[1]),
             DVec2::new(x12[3], x12[4]),
             x12[5],
-            geo.m_r,
-        ) + lo(
             DVec2::new(x12[6], x12[7]),
             DVec2::new(x12[9], x12[10]),
             x12[11],
-            geo.m_t,
         );
-        let l_after = lo(
-            DVec2::new(back[0], back[1]),
-            DVec2::new(back[3], back[4]),
-            back[5],
-            geo.m_r,
-        ) + lo(
-            DVec2::new(back[6], back[7]),
-            DVec2::new(back[9], back[10]),
-            back[11],
-            geo.m_t,
-        );
-        assert!((l_before - l_after).abs() < 1e-12, "{l_before} {l_after}");
+        // With the joints still and moving: the bodies' motion carries the same momenta,
+        // and with the joints still the frames are where they were.
+        for qd in [[0.0; NJ], [0.2, -0.1, 0.3, 0.05, 0.0, -0.2]] {
+            let (frames, table, ttw) = pair_frames(&pm, &x9, &q, &qd);
+            let y = systems_of(&frames, &table, &ttw, &pm.ri, &pm.mp_t);
+            let (p1, l1) = totals(
+                DVec2::new(y[0], y[1]),
+                DVec2::new(y[3], y[4]),
+                y[5],
+                DVec2::new(y[7], y[8]),
+                DVec2::new(y[10], y[11]),
+                y[12],
+            );
+            assert!((p1 - p0).length() < 1e-12, "{p1} {p0}");
+            assert!((l1 - l0).abs() < 1e-12, "{l1} {l0}");
+            if qd[0] == 0.0 {
+                for (k, j) in [(0, 0), (1, 1), (2, 2), (7, 6), (8, 7), (9, 8)] {
+                    assert!((y[k] - x12[j]).abs() < 1e-12, "{k}: {} vs {}", y[k], x12[j]);
+                }
+            }
+        }
     }
 
     /// Garbage in: never a NaN out.

@@ -293,12 +293,16 @@ struct Feed {
     events: bool,
     /// Ticks by which the events are announced late.
     delay: usize,
+    /// Set the latch bits of the encoder frames (from each docking to its pickup or
+    /// release), as the motion board reports the latch.
+    latch: bool,
 }
 
 const FULL: Feed = Feed {
     valves: true,
     events: true,
     delay: 0,
+    latch: false,
 };
 
 /// Runs the pipeline up to `t_max`, with the PSD frame and the bulbs of each tick open to
@@ -326,6 +330,7 @@ fn run(
     let mut est = Estimator::with_options(&tr.scenario, &tr.rig.estimator, opts);
     let mut out = Vec::new();
     let mut ev = 0;
+    let mut latched = 0u8;
     for (k, tk) in tr.ticks.iter().enumerate() {
         if tk.t > t_max {
             break;
@@ -338,9 +343,21 @@ fn run(
             est.set_supervisor(&tr.events[ev].1);
             ev += 1;
         }
+        if feed.latch {
+            for (tick, st) in &tr.events {
+                if *tick == k {
+                    match st.event_kind {
+                        event_kind::DOCK => latched |= 1 << st.event_arm,
+                        event_kind::PICKUP | event_kind::RELEASE => latched = 0,
+                        _ => {}
+                    }
+                }
+            }
+        }
         est.set_encoders(&EncoderFrame {
             stamp,
             counts: tk.counts,
+            latched,
             ..EncoderFrame::default()
         });
         let mut f = PsdFrame {
@@ -667,6 +684,85 @@ fn late_announcements_still_give_a_good_estimate() {
     }
 }
 
+/// The motion board reports the latch in the encoder frame: the estimator docks at that
+/// tick, and the supervisor's announcement three ticks later only confirms it.
+#[test]
+fn a_latch_seen_in_the_encoder_frame_docks_before_the_announcement() {
+    let tr = truth();
+    let delay = 3;
+    let r = run(
+        tr,
+        2,
+        f64::INFINITY,
+        |_, _, _| {},
+        |_, _, _| {},
+        Feed {
+            delay,
+            latch: true,
+            ..FULL
+        },
+    );
+    let on_time = run(tr, 2, f64::INFINITY, |_, _, _| {}, |_, _, _| {}, FULL);
+    let unannounced = |k: usize| {
+        tr.events
+            .iter()
+            .any(|(tick, st)| st.event_kind != event_kind::DOCK && k >= *tick && k < tick + delay)
+    };
+    let keep = |k: usize, t: f64| settled(tr, t) && !unannounced(k);
+    let (rms, mx, n) = stats(tr, &r, keep);
+    print_table(
+        "latch from the encoders, events announced 3 ticks late",
+        &rms,
+        &mx,
+        n,
+    );
+    let (rms0, mx0, _) = stats(tr, &on_time, keep);
+    println!("counters: {:?}", r.counters);
+    assert_eq!(r.counters.latch_docks, 3);
+    assert_eq!(r.counters.events_applied as usize, tr.events.len());
+    assert_eq!(r.counters.events_ignored, 0);
+    // As good as events on time.
+    for s in 0..3 {
+        for q in 0..6 {
+            assert!(
+                rms[s][q] < 1.05 * rms0[s][q] + 1e-9 && mx[s][q] < 1.1 * mx0[s][q] + 1e-9,
+                "{} {}: {:.3e}/{:.3e} vs on time {:.3e}/{:.3e}",
+                NAMES[s],
+                QUANTITIES[q],
+                rms[s][q],
+                mx[s][q],
+                rms0[s][q],
+                mx0[s][q]
+            );
+        }
+    }
+    // The docking transients too: the velocity jump is modelled at the right tick.
+    let dock_ticks = |k: usize| {
+        tr.docks
+            .iter()
+            .any(|&d| tr.ticks[k].t >= d && tr.ticks[k].t < d + SETTLE)
+    };
+    let (_, mx_d, _) = stats(tr, &r, |k, _| dock_ticks(k));
+    let (_, mx_d0, _) = stats(tr, &on_time, |k, _| dock_ticks(k));
+    let late = run(
+        tr,
+        2,
+        f64::INFINITY,
+        |_, _, _| {},
+        |_, _, _| {},
+        Feed { delay, ..FULL },
+    );
+    let (_, mx_dl, _) = stats(tr, &late, |k, _| dock_ticks(k));
+    println!(
+        "worst RS speed error in the {SETTLE} s after the dockings: {:.3} mm/s with the latch, \
+         {:.3} on time, {:.3} announced {delay} ticks late without it",
+        mx_d[RS][3].max(mx_d[RS][4]) * 1e3,
+        mx_d0[RS][3].max(mx_d0[RS][4]) * 1e3,
+        mx_dl[RS][3].max(mx_dl[RS][4]) * 1e3
+    );
+    assert!(mx_d[RS][3].max(mx_d[RS][4]) < 1.1 * mx_d0[RS][3].max(mx_d0[RS][4]) + 1e-9);
+}
+
 fn pos_err(e: &Estimate, tk: &Tick, s: usize) -> f64 {
     DVec2::new(e.x[s][0] - tk.sys[s][0], e.x[s][1] - tk.sys[s][1]).length()
 }
@@ -954,26 +1050,57 @@ fn the_estimate_as_a_world_has_the_estimated_systems() {
 
 #[test]
 fn zz_plant_closed_loop() {
-    let rig = RigConfig::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/rig.toml")).unwrap();
+    let rig =
+        RigConfig::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/rig.toml"))
+            .unwrap();
     let sc = Scenario::from_file(&rig.resolve(&rig.scenario)).unwrap();
     let r = float_processes::closed_loop::run(&sc, &rig, 12000, 1).unwrap();
     let m = &sc.model;
-    let docks: Vec<f64> = r.log.iter().filter(|l| l.event.starts_with("dock")).map(|l| l.t).collect();
-    let events: Vec<f64> = r.log.iter().filter(|l| l.event.starts_with("dock") || l.event.starts_with("pickup") || l.event.starts_with("release") || l.event.starts_with("join")).map(|l| l.t).collect();
+    let mut docks: Vec<f64> = Vec::new();
+    for w2 in r.trace.windows(2) {
+        if w2[0].2.dock.is_none() && w2[1].2.dock.is_some() {
+            docks.push(w2[1].0);
+        }
+    }
+    let events: Vec<f64> = r
+        .log
+        .iter()
+        .filter(|l| {
+            l.event.starts_with("dock")
+                || l.event.starts_with("pickup")
+                || l.event.starts_with("release")
+                || l.event.starts_with("join")
+        })
+        .map(|l| l.t)
+        .collect();
     println!("docks {docks:?} events {events:?}");
     for settle in [0.0, 0.5, 1.0] {
         let mut s2 = [[0.0; 6]; 3];
         let mut mx = [[0.0f64; 6]; 3];
         let mut n = 0;
         for (t, e, w, _) in &r.trace {
-            if *t < 1.0 || docks.iter().any(|d| *t >= *d - 0.02 && *t < d + settle) || events.iter().any(|d| *t >= *d - 0.02 && *t < d + 0.03) {
+            if *t < 1.0
+                || docks.iter().any(|d| *t >= *d - 0.005 && *t < d + settle)
+                || events.iter().any(|d| *t >= *d - 0.02 && *t < d + 0.03)
+            {
                 continue;
             }
             let s = w.systems(m);
             let truth = [
-                [s.rs.com.x, s.rs.com.y, s.rs.theta, s.rs.v.x, s.rs.v.y, s.rs.omega],
-                [s.ms.com.x, s.ms.com.y, s.ms.theta, s.ms.v.x, s.ms.v.y, s.ms.omega],
-                [s.as_.com.x, s.as_.com.y, s.as_.theta, s.as_.v.x, s.as_.v.y, s.as_.omega],
+                [
+                    s.rs.com.x, s.rs.com.y, s.rs.theta, s.rs.v.x, s.rs.v.y, s.rs.omega,
+                ],
+                [
+                    s.ms.com.x, s.ms.com.y, s.ms.theta, s.ms.v.x, s.ms.v.y, s.ms.omega,
+                ],
+                [
+                    s.as_.com.x,
+                    s.as_.com.y,
+                    s.as_.theta,
+                    s.as_.v.x,
+                    s.as_.v.y,
+                    s.as_.omega,
+                ],
             ];
             n += 1;
             for i in 0..3 {
@@ -985,7 +1112,12 @@ fn zz_plant_closed_loop() {
             }
         }
         let rms = s2.map(|r| r.map(|v| (v / n as f64).sqrt()));
-        print_table(&format!("plant closed loop, {settle} s after docks excluded"), &rms, &mx, n);
+        print_table(
+            &format!("plant closed loop, {settle} s after docks excluded"),
+            &rms,
+            &mx,
+            n,
+        );
     }
     println!("done {} failure {:?}", r.done, r.failure);
     for (t, e, w, _) in &r.trace {
@@ -995,7 +1127,11 @@ fn zz_plant_closed_loop() {
         let erx = ((e.x[0][0] - s.rs.com.x).powi(2) + (e.x[0][1] - s.rs.com.y).powi(2)).sqrt();
         let erw = (e.xd[0][2] - s.rs.omega).to_degrees();
         if *t > 1.0 && (ew.abs() > 0.4 || erw.abs() > 0.6) {
-            println!("  RS omega err {erw:.3} true {:.3} q {:?}", s.rs.omega.to_degrees(), w.robot.qd);
+            println!(
+                "  RS omega err {erw:.3} true {:.3} q {:?}",
+                s.rs.omega.to_degrees(),
+                w.robot.qd
+            );
             println!("t {t:.2} MS pos err {:.3} mm omega err {ew:.3} deg/s  RS pos err {:.3} mm valid {} dock {:?}", ex * 1e3, erx*1e3, e.valid, w.dock.map(|d| d.table));
         }
     }

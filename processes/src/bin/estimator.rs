@@ -35,6 +35,23 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
     let status = node.subscriber::<SupervisorStatus>(services::SUPERVISOR)?;
     let state = node.publisher::<Estimate>(services::STATE)?;
     let mut health = HealthPub::new(&node, "estimator", 10)?;
+    // The estimates, for evaluation against the plant's ground truth.
+    let mut record = match &args.run_dir {
+        Some(d) => {
+            use std::io::Write;
+            let p = d.join("estimates.csv");
+            let mut f = std::io::BufWriter::new(std::fs::File::create(&p)?);
+            let mut h = String::from("t,tick,valid");
+            for s in ["rs", "ms", "as"] {
+                for c in ["x", "y", "theta", "vx", "vy", "omega", "sx", "sy", "stheta"] {
+                    h += &format!(",{s}_{c}");
+                }
+            }
+            writeln!(f, "{h}")?;
+            Some(f)
+        }
+        None => None,
+    };
     health.set(health_state::READY, "waiting for bulbs")?;
     let mut last: Option<u64> = None;
     while !ipc::termination_requested() {
@@ -65,6 +82,25 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
             let mut out = est.update(&b);
             out.stamp.sent_ns = ipc::now_ns();
             state.send(out)?;
+            if let Some(f) = record.as_mut() {
+                use std::io::Write;
+                write!(
+                    f,
+                    "{},{},{}",
+                    out.stamp.tick_ns as f64 * 1e-9,
+                    out.stamp.tick,
+                    out.valid
+                )?;
+                for i in 0..3 {
+                    for v in out.x[i].iter().chain(out.xd[i].iter()) {
+                        write!(f, ",{v}")?;
+                    }
+                    for v in &out.var[i][..3] {
+                        write!(f, ",{}", v.sqrt())?;
+                    }
+                }
+                writeln!(f)?;
+            }
             let c = *est.counters();
             let h = &mut health.health;
             h.stamp = b.stamp;
@@ -75,6 +111,10 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
             h.state = health_state::RUNNING;
             health.tick()?;
         }
+    }
+    if let Some(mut f) = record {
+        use std::io::Write;
+        f.flush()?;
     }
     health.set(health_state::STOPPED, "stopped")?;
     Ok(())

@@ -1,0 +1,383 @@
+//! `float up` end to end: the real process set (plant, psd, estimator, supervisor,
+//! actuator) over real iceoryx2 services, each test in its own iceoryx2 domain, checked
+//! from the run folder (the plant's ground truth, the estimator's record, the summary).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::Output;
+use std::sync::OnceLock;
+
+use float_tests::{float, read_bodies, read_numeric, repo, BodyRow};
+
+/// A rig file for a test: its own domain, absolute paths, a scratch run folder.
+struct TestRig {
+    dir: PathBuf,
+    rig: PathBuf,
+    domain: String,
+}
+
+impl TestRig {
+    fn new(tag: &str, extra: &str, scenario: Option<&str>) -> Self {
+        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("rig-{tag}"));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let domain = format!("ft{}{tag}", std::process::id());
+        let scenario_path = match scenario {
+            Some(text) => {
+                let p = dir.join("scenario.toml");
+                std::fs::write(&p, text).unwrap();
+                p
+            }
+            None => repo().join("config/l_assembly.toml"),
+        };
+        let text = format!(
+            "scenario = {:?}\ndomain = {:?}\n{extra}\n[psd]\ncalibration = {:?}\n",
+            scenario_path.display().to_string(),
+            domain,
+            repo()
+                .join("config/psd_calibration.toml")
+                .display()
+                .to_string()
+        );
+        let rig = dir.join("rig.toml");
+        std::fs::write(&rig, text).unwrap();
+        Self { dir, rig, domain }
+    }
+
+    fn up(&self, run: &str) -> (PathBuf, Output) {
+        let out_dir = self.dir.join(run);
+        let out = float(&[
+            "up",
+            self.rig.to_str().unwrap(),
+            "--out",
+            out_dir.to_str().unwrap(),
+            "--quiet",
+            "--max-wall",
+            "600",
+        ]);
+        self.assert_clean();
+        (out_dir, out)
+    }
+
+    /// No shared-memory file of the domain is left (iceoryx2 keeps one small global
+    /// management file per domain by design; that one is allowed).
+    fn assert_clean(&self) {
+        let left: Vec<String> = std::fs::read_dir("/dev/shm")
+            .map(|d| {
+                d.flatten()
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .filter(|n| n.starts_with(&self.domain) && !n.ends_with(".global_mgmt"))
+                    .collect()
+            })
+            .unwrap_or_default();
+        assert!(left.is_empty(), "shared memory left behind: {left:?}");
+        // No process of this rig is alive: every child was started with --rig <this file>.
+        let rig = self.rig.to_string_lossy().into_owned();
+        let alive: Vec<String> = std::fs::read_dir("/proc")
+            .unwrap()
+            .flatten()
+            .filter_map(|e| std::fs::read(e.path().join("cmdline")).ok())
+            .map(|c| String::from_utf8_lossy(&c).replace('\0', " "))
+            .filter(|c| c.contains(&rig) && !c.contains(" up "))
+            .collect();
+        assert!(alive.is_empty(), "processes left behind: {alive:?}");
+    }
+}
+
+fn summary(dir: &Path) -> toml::Table {
+    let text = std::fs::read_to_string(dir.join("summary.toml"))
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    text.parse().unwrap()
+}
+
+fn f(t: &toml::Table, path: &[&str]) -> f64 {
+    let mut v = t.get(path[0]).unwrap_or_else(|| panic!("{path:?}"));
+    for p in &path[1..] {
+        v = v.get(p).unwrap_or_else(|| panic!("{path:?}"));
+    }
+    v.as_float()
+        .or_else(|| v.as_integer().map(|i| i as f64))
+        .unwrap()
+}
+
+/// The default L assembly, run once for the tests of this file.
+fn l_run() -> &'static (TestRig, PathBuf) {
+    static RUN: OnceLock<(TestRig, PathBuf)> = OnceLock::new();
+    RUN.get_or_init(|| {
+        let rig = TestRig::new("l", "clock = \"lockstep\"\nseed = 7", None);
+        let (dir, out) = rig.up("a");
+        assert!(
+            out.status.success(),
+            "float up failed: {}\n{}",
+            String::from_utf8_lossy(&out.stderr),
+            std::fs::read_to_string(dir.join("summary.toml")).unwrap_or_default()
+        );
+        (rig, dir)
+    })
+}
+
+#[test]
+fn the_l_assembly_closes_the_loop_through_all_processes() {
+    let (_, dir) = l_run();
+    let s = summary(dir);
+    assert_eq!(s["outcome"].as_str(), Some("done"));
+    let (dp, da) = (
+        f(&s, &["placement", "W1", "error_m"]),
+        f(&s, &["placement", "W1", "error_deg"]),
+    );
+    println!("L on its AS slot: {:.2} mm, {:.3} deg", dp * 1e3, da);
+    assert!(dp < 0.005 && da < 1.0);
+    // The latch captured each docking: its centering offsets are the real docking errors.
+    let ev = std::fs::read_to_string(dir.join("plant_events.csv")).unwrap();
+    let captures: Vec<&str> = ev.lines().filter(|l| l.contains("Capture")).collect();
+    println!("captures:\n{}", captures.join("\n"));
+    assert_eq!(
+        captures.len(),
+        3,
+        "two pickup dockings and one release docking"
+    );
+    for sys in ["MS", "AS"] {
+        let (ev, ew) = (
+            f(&s, &["final_rates", sys, "error_mps"]),
+            f(&s, &["final_rates", sys, "error_degps"]),
+        );
+        println!(
+            "{sys} final rates off the strategy by {:.3} mm/s, {:.4} deg/s",
+            ev * 1e3,
+            ew
+        );
+        assert!(ev < 0.005 && ew < 0.5, "{sys}: {ev} m/s, {ew} deg/s");
+    }
+    let rtf = f(&s, &["real_time_factor"]);
+    println!("lockstep real-time factor {rtf:.1}");
+    assert!(rtf > 1.0);
+}
+
+fn cross(ax: f64, ay: f64, bx: f64, by: f64) -> f64 {
+    ax * by - ay * bx
+}
+
+#[test]
+fn the_plants_ground_truth_conserves_momentum_apart_from_thrust() {
+    let (_, dir) = l_run();
+    let (_, groups) = read_bodies(&dir.join("bodies.csv"));
+    let (_, thrust) = read_numeric(&dir.join("thrust.csv"));
+    let mom = |g: &Vec<(String, BodyRow)>| {
+        let mut p = (0.0, 0.0, 0.0);
+        for (_, b) in g {
+            p.0 += b.mass * b.vx;
+            p.1 += b.mass * b.vy;
+            p.2 += b.mass * cross(b.x, b.y, b.vx, b.vy) + b.inertia * b.omega;
+        }
+        p
+    };
+    let forces: BTreeMap<u64, [f64; 4]> = thrust
+        .iter()
+        .map(|r| ((r[0] * 1e6).round() as u64, [r[1], r[2], r[3], r[4]]))
+        .collect();
+    let m: Vec<(f64, (f64, f64, f64))> = groups.iter().map(|g| (g[0].1.t, mom(g))).collect();
+    let scale = m.iter().map(|(_, p)| p.0.hypot(p.1)).fold(1e-3, f64::max);
+    let scale_l = m.iter().map(|(_, p)| p.2.abs()).fold(1e-3, f64::max);
+    let (mut worst_free_p, mut worst_free_l, mut worst_thrust) = (0.0f64, 0.0f64, 0.0f64);
+    let (mut free, mut pushed) = (0, 0);
+    for w in m.windows(2) {
+        let ((ta, a), (tb, b)) = (w[0], w[1]);
+        let fo = forces
+            .get(&((ta * 1e6).round() as u64))
+            .copied()
+            .unwrap_or([0.0; 4]);
+        let h = tb - ta;
+        let imp = ((fo[0] + fo[2]) * h, (fo[1] + fo[3]) * h);
+        let dp = ((b.0 - a.0) - imp.0).hypot((b.1 - a.1) - imp.1);
+        if fo.iter().all(|x| *x == 0.0) {
+            free += 1;
+            worst_free_p = worst_free_p.max(dp / scale);
+            worst_free_l = worst_free_l.max((b.2 - a.2).abs() / scale_l);
+        } else {
+            pushed += 1;
+            worst_thrust = worst_thrust.max(dp / scale);
+        }
+    }
+    println!(
+        "{free} free ticks: largest relative step of P {worst_free_p:.2e}, of L {worst_free_l:.2e}; \
+         {pushed} thrust ticks: largest |dP - impulse| / |P| {worst_thrust:.2e}"
+    );
+    assert!(free > 1000 && pushed > 1000);
+    // The plant integrates the multibody equations with RK4 and stiff joint servos, so its
+    // momentum is conserved to its integration accuracy, not to rounding as the planner's:
+    // seen here 5e-7 of the largest momentum in one tick, worst at the start of a self
+    // motion. A missing or wrong impulse (a sign, a thrust tick off by one) is 1e-3 or more.
+    assert!(worst_free_p < 1e-5 && worst_free_l < 1e-5);
+    assert!(worst_thrust < 1e-5);
+}
+
+#[test]
+fn estimates_track_the_ground_truth() {
+    let (_, dir) = l_run();
+    let (_, est) = read_numeric(&dir.join("estimates.csv"));
+    let (_, truth) = read_bodies(&dir.join("systems.csv"));
+    let truth: BTreeMap<u64, Vec<(String, BodyRow)>> = truth
+        .into_iter()
+        .map(|g| ((g[0].1.t * 1e6).round() as u64, g))
+        .collect();
+    // Settling after each docking (the rates jump) is excluded: 1 s after a capture.
+    let ev = std::fs::read_to_string(dir.join("plant_events.csv")).unwrap();
+    let jumps: Vec<f64> = ev
+        .lines()
+        .skip(1)
+        .filter_map(|l| l.split(',').next()?.parse().ok())
+        .collect();
+    let mut worst = [[0.0f64; 6]; 3];
+    let mut sq = [[0.0f64; 6]; 3];
+    let mut n = 0.0;
+    for r in &est {
+        let t = r[0];
+        if t < 1.0 || jumps.iter().any(|j| t >= *j && t < j + 1.5) {
+            continue;
+        }
+        let Some(g) = truth.get(&((t * 1e6).round() as u64)) else {
+            continue;
+        };
+        n += 1.0;
+        for (i, sys) in ["RS", "MS", "AS"].iter().enumerate() {
+            let b = g.iter().find(|(m, _)| m == sys).unwrap().1;
+            let tv = [b.x, b.y, b.theta, b.vx, b.vy, b.omega];
+            for k in 0..6 {
+                let mut e = r[3 + 9 * i + k] - tv[k];
+                if k == 2 || k == 5 {
+                    e = e.to_degrees();
+                }
+                worst[i][k] = worst[i][k].max(e.abs());
+                sq[i][k] += e * e;
+            }
+        }
+    }
+    assert!(n > 5000.0, "{n} samples");
+    let names = [
+        "x mm",
+        "y mm",
+        "theta deg",
+        "vx mm/s",
+        "vy mm/s",
+        "omega deg/s",
+    ];
+    for (i, sys) in ["RS", "MS", "AS"].iter().enumerate() {
+        let line: Vec<String> = (0..6)
+            .map(|k| {
+                let s = if k == 2 || k == 5 { 1.0 } else { 1e3 };
+                format!(
+                    "{} rms {:.3} max {:.3}",
+                    names[k],
+                    (sq[i][k] / n).sqrt() * s,
+                    worst[i][k] * s
+                )
+            })
+            .collect();
+        println!("{sys}: {}", line.join("; "));
+        assert!(worst[i][0] < 0.003 && worst[i][1] < 0.003, "{sys} position");
+        assert!(worst[i][2] < 0.5, "{sys} angle");
+        assert!(worst[i][3] < 0.01 && worst[i][4] < 0.01, "{sys} velocity");
+        assert!(worst[i][5] < 1.0, "{sys} angular rate");
+    }
+}
+
+#[test]
+fn lockstep_runs_are_identical_and_replay_gives_the_same_decisions() {
+    let (rig, a) = l_run();
+    let (b, out) = rig.up("b");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for file in ["boundary.bin", "bodies.csv", "events.csv", "estimates.csv"] {
+        let (x, y) = (
+            std::fs::read(a.join(file)).unwrap(),
+            std::fs::read(b.join(file)).unwrap(),
+        );
+        assert!(x == y, "{file} differs between two lockstep runs");
+        assert!(!x.is_empty());
+    }
+    // Replay the recorded boundary log into a fresh pipeline.
+    let replay = TestRig::new(
+        "replay",
+        &format!(
+            "[boundary]\nsource = \"replay\"\nlog = {:?}\n",
+            a.join("boundary.bin").display().to_string()
+        ),
+        None,
+    );
+    let (c, out) = replay.up("c");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rs: toml::Table = std::fs::read_to_string(c.join("replay_summary.toml"))
+        .unwrap()
+        .parse()
+        .unwrap();
+    println!("replay: {rs:?}");
+    assert!(f(&rs, &["ticks"]) > 5000.0);
+    assert_eq!(f(&rs, &["valves_mismatch"]), 0.0);
+    assert_eq!(f(&rs, &["servos_mismatch"]), 0.0);
+    assert_eq!(
+        std::fs::read(a.join("events.csv")).unwrap(),
+        std::fs::read(c.join("events.csv")).unwrap(),
+        "the supervisor decides the same on the replayed data"
+    );
+}
+
+#[test]
+fn a_realtime_run_completes_with_its_timing_figures() {
+    let base = std::fs::read_to_string(repo().join("config/l_assembly.toml")).unwrap();
+    let cut = base.find("[[step]]").unwrap();
+    let scenario = base[..cut].to_string()
+        + "[[step]]\ndo = \"S\"\nduration = 2.0\na = { pose = [0.42, 0.10, 0.0] }\n\n[[step]]\ndo = \"wait\"\nduration = 1.0\n";
+    let rig = TestRig::new("rt", "clock = \"realtime\"", Some(&scenario));
+    let (dir, out) = rig.up("a");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = summary(&dir);
+    let (wall, sim, rtf) = (
+        f(&s, &["wall_s"]),
+        f(&s, &["sim_s"]),
+        f(&s, &["real_time_factor"]),
+    );
+    println!("realtime: {sim:.2} s simulated in {wall:.2} s wall (factor {rtf:.2})");
+    for p in ["plant", "psd", "estimator", "supervisor", "actuator"] {
+        println!(
+            "  {p}: cycles {}, missed deadlines {}, last compute {} ns",
+            f(&s, &["processes", p, "cycles"]),
+            f(&s, &["processes", p, "missed_deadlines"]),
+            f(&s, &["processes", p, "last_compute_ns"])
+        );
+        assert!(f(&s, &["processes", p, "cycles"]) > 100.0, "{p} ran");
+    }
+    // Real time: the simulated time cannot run ahead of the wall clock.
+    assert!(sim >= 2.9 && rtf <= 1.05, "sim {sim} s, factor {rtf}");
+}
+
+#[test]
+fn float_up_check_validates_without_starting_anything() {
+    let rig = TestRig::new("check", "", None);
+    let out = float(&["up", "--check", rig.rig.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let bad = rig.dir.join("bad.toml");
+    std::fs::write(&bad, "control_rate_hz = 300.0\n[plant]\nfriction = 1\n").unwrap();
+    let out = float(&["up", "--check", bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("friction"));
+    std::fs::write(&bad, "control_rate_hz = 300.0\n").unwrap();
+    let out = float(&["up", "--check", bad.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("physics_rate_hz"));
+    rig.assert_clean();
+}
