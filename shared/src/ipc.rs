@@ -371,7 +371,7 @@ impl HealthPub {
     /// Publishes every `every` calls.
     pub fn tick(&mut self) -> Result<(), IpcError> {
         self.calls += 1;
-        if self.calls % self.every == 0 {
+        if self.calls.is_multiple_of(self.every) {
             self.publish()?;
         }
         Ok(())
