@@ -439,6 +439,11 @@ fn check_pos(v: f64, path: &str, out: &mut Vec<String>) {
         out.push(format!("{path}: must be finite and > 0 (got {v})"));
     }
 }
+fn check_range(v: f64, lo: f64, hi: f64, path: &str, out: &mut Vec<String>) {
+    if !v.is_finite() || v < lo || v > hi {
+        out.push(format!("{path}: must be within [{lo}, {hi}] (got {v})"));
+    }
+}
 fn check_nonneg(v: f64, path: &str, out: &mut Vec<String>) {
     if !v.is_finite() || v < 0.0 {
         out.push(format!("{path}: must be finite and >= 0 (got {v})"));
@@ -466,8 +471,14 @@ fn check_outline(vs: &[DVec2], path: &str, out: &mut Vec<String>) {
 
 fn validate(raw: &ScenarioFile, out: &mut Vec<String>) {
     let s = &raw.settings;
-    check_pos(s.integration_step, "settings.integration_step", out);
-    check_pos(s.output_step, "settings.output_step", out);
+    check_range(
+        s.integration_step,
+        1e-5,
+        0.1,
+        "settings.integration_step",
+        out,
+    );
+    check_range(s.output_step, 1e-4, 10.0, "settings.output_step", out);
     check_pos(
         s.max_propulsion_duration,
         "settings.max_propulsion_duration",
@@ -630,7 +641,7 @@ fn validate_steps(steps: &[Step], model: &Model, out: &mut Vec<String>) {
                 join,
                 ..
             } => {
-                check_pos(*duration, &format!("{p}.duration"), out);
+                check_range(*duration, 1e-3, 3600.0, &format!("{p}.duration"), out);
                 for (n, t) in [("a", a), ("b", b)] {
                     if let Some(t) = t {
                         check_pose(&t.pose, &format!("{p}.{n}.pose"), out);
@@ -658,7 +669,7 @@ fn validate_steps(steps: &[Step], model: &Model, out: &mut Vec<String>) {
             } => {
                 check_pose(to, &format!("{p}.to"), out);
                 check_finite(rates, &format!("{p}.rates"), out);
-                check_pos(*duration, &format!("{p}.duration"), out);
+                check_range(*duration, 1e-2, 3600.0, &format!("{p}.duration"), out);
             }
             Step::D { part, arm, slot: s } => {
                 wp(part, out);
@@ -679,7 +690,7 @@ fn validate_steps(steps: &[Step], model: &Model, out: &mut Vec<String>) {
                 ..
             } => {
                 wp(part, out);
-                check_pos(*duration, &format!("{p}.duration"), out);
+                check_range(*duration, 1e-2, 3600.0, &format!("{p}.duration"), out);
                 check_nonneg(*dwell, &format!("{p}.dwell"), out);
                 check_finite(ms_rates, &format!("{p}.ms_rates"), out);
             }
@@ -692,11 +703,13 @@ fn validate_steps(steps: &[Step], model: &Model, out: &mut Vec<String>) {
             } => {
                 wp(part, out);
                 slot(s, out);
-                check_pos(*duration, &format!("{p}.duration"), out);
+                check_range(*duration, 1e-2, 3600.0, &format!("{p}.duration"), out);
                 check_nonneg(*dwell, &format!("{p}.dwell"), out);
                 check_finite(as_rates, &format!("{p}.as_rates"), out);
             }
-            Step::Wait { duration } => check_pos(*duration, &format!("{p}.duration"), out),
+            Step::Wait { duration } => {
+                check_range(*duration, 1e-3, 86400.0, &format!("{p}.duration"), out)
+            }
         }
     }
 }
