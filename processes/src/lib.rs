@@ -1,10 +1,10 @@
 //! The `float` command line and the rig's processes.
+pub mod acquire;
 pub mod actuator;
+pub mod calibrate;
+pub mod closed_loop;
+pub mod estimator;
 pub mod plot;
 pub mod summary;
 pub mod supervisor;
 pub mod up;
-pub mod acquire;
-pub mod estimator;
-pub mod calibrate;
-pub mod closed_loop;
