@@ -400,6 +400,25 @@ impl Actuator {
         }
     }
 
+    /// The actuator of a facility: each nozzle's maximum thrust and each joint's limits
+    /// from the model, or why the parameters are unusable.
+    pub fn for_model(
+        cfg: &ActuatorConfig,
+        period_ns: u64,
+        model: &float_shared::model::Model,
+    ) -> Result<Self, String> {
+        let r = &model.robot;
+        let mut max_thrust = [0.0; NOZZLES];
+        for (i, t) in r.thrusters().iter().enumerate() {
+            max_thrust[4 * i..4 * i + 4].fill(t.max_thrust);
+        }
+        let mut limits = [[0.0; 2]; JOINTS];
+        for (a, arm) in [&r.arm_a, &r.arm_b].iter().enumerate() {
+            limits[3 * a..3 * a + 3].copy_from_slice(&arm.joint_limits);
+        }
+        Self::try_new(cfg, period_ns, max_thrust, limits)
+    }
+
     /// As [`Actuator::new`], or why the parameters are unusable: a period of 0 or above
     /// `u32::MAX` ns, a minimum on-time that is not finite, negative or not shorter than
     /// the period, `watchdog_periods = 0`, a maximum thrust that is not finite and > 0,
@@ -778,8 +797,8 @@ impl Actuator {
         if lag == 0 {
             return;
         }
-        for k in 0..NOZZLES {
-            let on = on_ns[k] as i64;
+        for (k, slot) in on_ns.iter_mut().enumerate() {
+            let on = *slot as i64;
             let mut cmd = if on == 0 {
                 // The run (if any) ends at the period start: extend it by what it is owed.
                 if self.open_at_end[k] {
@@ -797,7 +816,7 @@ impl Actuator {
                 self.lag_owed[k] = 0;
             }
             cmd = cmd.clamp(0, p);
-            on_ns[k] = cmd as u32;
+            *slot = cmd as u32;
             self.open_at_end[k] = cmd >= p;
         }
     }

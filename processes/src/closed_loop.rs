@@ -49,18 +49,7 @@ pub fn run(
     );
     let mut est = Estimator::from_rig(scenario, rig);
     let mut sup = Supervisor::new(scenario, &rig.supervisor, rig.plant.prismatic_s);
-    let r = &scenario.model.robot;
-    let mut max_thrust = [0.0; 8];
-    for (i, t) in r.thrusters().iter().enumerate() {
-        max_thrust[4 * i..4 * i + 4].fill(t.max_thrust);
-    }
-    let mut limits = [[0.0; 2]; 6];
-    for (a, arm) in [&r.arm_a, &r.arm_b].iter().enumerate() {
-        for j in 0..3 {
-            limits[3 * a + j] = arm.joint_limits[j];
-        }
-    }
-    let mut act = Actuator::try_new(&rig.actuator, rig.period_ns(), max_thrust, limits)?;
+    let mut act = Actuator::for_model(&rig.actuator, rig.period_ns(), &scenario.model)?;
     let mut last_valves: Option<ValveCommand> = None;
     let mut last_status: Option<SupervisorStatus> = None;
     let mut log = Vec::new();

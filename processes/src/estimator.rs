@@ -1888,28 +1888,8 @@ fn systems_of(
     ri: &RobotInertia,
     mp_t: &MassProps,
 ) -> SVector<f64, 14> {
-    let mut m = 0.0;
-    let mut c = DVec2::ZERO;
-    let mut pm = DVec2::ZERO;
-    let mut coms = [DVec2::ZERO; NB];
-    let mut vels = [DVec2::ZERO; NB];
-    for b in 0..NB {
-        let (pose, tw) = frames[b];
-        let mp = &ri.bodies[b];
-        coms[b] = pose.transform(mp.com);
-        vels[b] = tw.velocity_at(coms[b] - pose.p);
-        m += mp.mass;
-        c += coms[b] * mp.mass;
-        pm += vels[b] * mp.mass;
-    }
-    c /= m;
-    let v = pm / m;
-    let l: f64 = (0..NB)
-        .map(|b| {
-            let mp = &ri.bodies[b];
-            mp.mass * cross(coms[b] - c, vels[b] - v) + mp.inertia * frames[b].1.omega
-        })
-        .sum();
+    let rm = float_shared::kinematics::robot_motion(frames, ri);
+    let (c, v, l) = (rm.com, rm.v, rm.l_c);
     let ct = table.transform(mp_t.com);
     let vt = ttw.velocity_at(ct - table.p);
     SVector::<f64, 14>::from_column_slice(&[

@@ -11,12 +11,17 @@ use float_shared::wire::Health;
 
 use crate::up::Outcome;
 
-/// The last row of each name in a bodies-format CSV (`t,name,mass,inertia,x,y,theta,vx,vy,omega`).
-pub fn last_rows(path: &Path) -> anyhow::Result<(f64, Vec<(String, [f64; 8])>)> {
+/// The rows of one time of a bodies-format CSV: name and `[mass, inertia, x, y, theta,
+/// vx, vy, omega]`.
+pub type Rows = Vec<(String, [f64; 8])>;
+
+/// The last time of a bodies-format CSV (`t,name,mass,inertia,x,y,theta,vx,vy,omega`) and
+/// its rows.
+pub fn last_rows(path: &Path) -> anyhow::Result<(f64, Rows)> {
     let text =
         std::fs::read_to_string(path).map_err(|e| anyhow::anyhow!("{}: {e}", path.display()))?;
     let mut t_last = f64::NAN;
-    let mut rows: Vec<(String, [f64; 8])> = Vec::new();
+    let mut rows: Rows = Vec::new();
     for line in text.lines().skip(1) {
         let f: Vec<&str> = line.split(',').collect();
         if f.len() != 10 {

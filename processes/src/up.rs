@@ -291,11 +291,11 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
                 return Ok(Outcome::TimedOut);
             }
             watch.poll()?;
-            for i in 0..procs.len() {
-                let Ok(Some(st)) = procs[i].child.try_wait() else {
+            for p in procs.iter_mut() {
+                let Ok(Some(st)) = p.child.try_wait() else {
                     continue;
                 };
-                let name = procs[i].name.clone();
+                let name = p.name.clone();
                 let how = describe(st);
                 if name == "plant"
                     && st.success()
@@ -315,7 +315,7 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
                 if policy == Policy::Restart && restarts.len() < 10 {
                     restarts.push((name.clone(), how));
                     eprintln!("float up: restarting {name}");
-                    procs[i] = spawn(&name, &name, &rig_abs, &dir)?;
+                    *p = spawn(&name, &name, &rig_abs, &dir)?;
                 } else {
                     return Ok(Outcome::Died(name, how));
                 }

@@ -786,8 +786,8 @@ fn valve_delays_are_compensated() {
                     ..SupervisorCommand::default()
                 };
                 c.stamp.tick = tick;
-                for k in 0..8 {
-                    c.nozzle_n[k] = level * MAX[k];
+                for (n, m) in c.nozzle_n.iter_mut().zip(MAX) {
+                    *n = level * m;
                 }
                 a.on_command(&c, tick);
                 let (v, _) = a.cycle(Stamp {
@@ -821,7 +821,7 @@ fn valve_delays_are_compensated() {
                 let want = level * (running * PERIOD) as f64;
                 let err = (delivered[k] - want).abs();
                 assert!(
-                    err <= 2.0 * MIN_ON as f64 + open,
+                    err <= 2.0 * MIN_ON + open,
                     "{modulation:?} level {level} nozzle {k}: delivered {delivered:?} vs {want} (error {err} ns)"
                 );
             }

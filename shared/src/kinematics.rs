@@ -353,6 +353,60 @@ pub fn body_frames(
     out
 }
 
+/// The robot's bodies in motion: each centre of mass and its velocity in F, and the
+/// system's mass, centre of mass, velocity and angular momentum about it.
+#[derive(Debug, Clone, Copy)]
+pub struct RobotMotion {
+    /// Centre of mass of each body (m).
+    pub coms: [DVec2; NB],
+    /// Velocity of each body's centre of mass (m/s).
+    pub vels: [DVec2; NB],
+    /// Total mass (kg).
+    pub mass: f64,
+    /// System centre of mass (m).
+    pub com: DVec2,
+    /// Velocity of the system centre of mass (m/s).
+    pub v: DVec2,
+    /// Centroidal inertia at this posture (kg m^2).
+    pub inertia: f64,
+    /// Angular momentum about the system centre of mass (kg m^2/s).
+    pub l_c: f64,
+}
+
+/// The motion of the robot's bodies from their frames and twists ([`body_frames`]).
+pub fn robot_motion(frames: &[(Pose, Twist); NB], ri: &RobotInertia) -> RobotMotion {
+    let mut coms = [DVec2::ZERO; NB];
+    let mut vels = [DVec2::ZERO; NB];
+    let (mut mass, mut c, mut p) = (0.0, DVec2::ZERO, DVec2::ZERO);
+    for b in 0..NB {
+        let (pose, tw) = frames[b];
+        let mp = &ri.bodies[b];
+        coms[b] = pose.transform(mp.com);
+        vels[b] = tw.velocity_at(coms[b] - pose.p);
+        mass += mp.mass;
+        c += coms[b] * mp.mass;
+        p += vels[b] * mp.mass;
+    }
+    let com = c / mass;
+    let v = p / mass;
+    let (mut inertia, mut l_c) = (0.0, 0.0);
+    for b in 0..NB {
+        let mp = &ri.bodies[b];
+        let d = coms[b] - com;
+        inertia += mp.inertia + mp.mass * d.length_squared();
+        l_c += mp.mass * cross(d, vels[b] - v) + mp.inertia * frames[b].1.omega;
+    }
+    RobotMotion {
+        coms,
+        vels,
+        mass,
+        com,
+        v,
+        inertia,
+        l_c,
+    }
+}
+
 /// Rotates a vector from F0 axes to F axes for base angle `theta0`.
 #[inline]
 pub fn to_f(theta0: f64, v: DVec2) -> DVec2 {

@@ -321,32 +321,13 @@ impl World {
 
     /// RS: its centre of mass and momentum follow from its bodies.
     pub fn rs(&self, model: &Model) -> SystemState {
-        let ri = self.robot_inertia(model);
-        let frames = self.robot_frames(model);
-        let mut mass = 0.0;
-        let mut c = DVec2::ZERO;
-        let mut p = DVec2::ZERO;
-        let mut coms = [DVec2::ZERO; NB];
-        let mut vels = [DVec2::ZERO; NB];
-        for b in 0..NB {
-            let (pose, tw) = frames[b];
-            let mp = &ri.bodies[b];
-            coms[b] = pose.transform(mp.com);
-            vels[b] = tw.velocity_at(coms[b] - pose.p);
-            mass += mp.mass;
-            c += coms[b] * mp.mass;
-            p += vels[b] * mp.mass;
-        }
-        c /= mass;
-        let inertia = (0..NB)
-            .map(|b| ri.bodies[b].inertia + ri.bodies[b].mass * (coms[b] - c).length_squared())
-            .sum();
+        let m = kinematics::robot_motion(&self.robot_frames(model), &self.robot_inertia(model));
         SystemState {
-            mass,
-            inertia,
-            com: c,
+            mass: m.mass,
+            inertia: m.inertia,
+            com: m.com,
             theta: self.robot.base.theta,
-            v: p / mass,
+            v: m.v,
             omega: self.robot.twist.omega,
         }
     }
