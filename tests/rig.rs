@@ -381,3 +381,57 @@ fn float_up_check_validates_without_starting_anything() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("physics_rate_hz"));
     rig.assert_clean();
 }
+
+#[test]
+fn after_kill_9_of_float_up_its_children_die_and_the_next_start_is_clean() {
+    let rig = TestRig::new("kill9", "", None);
+    let out_dir = rig.dir.join("killed");
+    let mut child = std::process::Command::new(float_tests::bin("float"))
+        .args([
+            "up",
+            rig.rig.to_str().unwrap(),
+            "--out",
+            out_dir.to_str().unwrap(),
+            "--quiet",
+        ])
+        .current_dir(repo())
+        .spawn()
+        .unwrap();
+    // Let the process set come up and run a while, then kill float up with SIGKILL.
+    let t = std::time::Instant::now();
+    while !out_dir.join("bodies.csv").exists() && t.elapsed() < std::time::Duration::from_secs(30) {
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    child.kill().unwrap();
+    child.wait().unwrap();
+    // Its children got SIGTERM from the kernel (PR_SET_PDEATHSIG) and stop by themselves.
+    let t = std::time::Instant::now();
+    let rig_path = rig.rig.to_string_lossy().into_owned();
+    let alive = || -> Vec<String> {
+        std::fs::read_dir("/proc")
+            .unwrap()
+            .flatten()
+            .filter_map(|e| std::fs::read(e.path().join("cmdline")).ok())
+            .map(|c| String::from_utf8_lossy(&c).replace('\0', " "))
+            .filter(|c| c.contains(&rig_path))
+            .collect()
+    };
+    while !alive().is_empty() && t.elapsed() < std::time::Duration::from_secs(10) {
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    println!(
+        "children gone {:.2} s after kill -9 of float up",
+        t.elapsed().as_secs_f64()
+    );
+    assert!(alive().is_empty(), "orphans: {:?}", alive());
+    // The killed node of float up left stale resources: the next start removes them and runs.
+    let (dir, out) = rig.up("again");
+    let so = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}\n{so}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(summary(&dir)["outcome"].as_str(), Some("done"));
+}
