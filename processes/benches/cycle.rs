@@ -1,0 +1,457 @@
+//! Criterion benchmarks of the per-cycle compute of every process of the rig, on the real
+//! data of a closed-loop run, and of one whole cycle.
+//!
+//! The set-up runs the L assembly closed loop in process, as `closed_loop::run` does
+//! (plant simulation, PSD acquisition, estimator, supervisor, actuator, in the lockstep
+//! order, `config/rig.toml`), and records every tick's inputs and outputs up to the end
+//! of the first PDK propulsion. The benchmarked window is that propulsion, from its first
+//! tracking tick to the tick before the docking arm is lowered: the supervisor tracks the
+//! planned cubic with feedforward and PD feedback, allocates the nozzles, and re-plans the
+//! rest of the propulsion from the estimate once per simulated second while more than 4 s
+//! remain; the actuator modulates the valves; the plant fires them.
+//!
+//! Each process's state evolves tick by tick, so every benchmark replays the window's
+//! recorded inputs in order, from the process's state at the window start (a clone, or
+//! for the supervisor, which is not `Clone`, a fresh supervisor fed the recorded inputs
+//! of every tick before the window); rebuilding the state is not timed. An iteration is
+//! one real tick. The supervisor's ticks are split: `typical` (tracking only) and
+//! `replan` (the ticks that re-plan, timed one by one); the whole-cycle benchmarks time
+//! the typical ticks (the re-planning ticks run untimed between them). The set-up checks
+//! that the replays reproduce the recorded run exactly.
+//!
+//! `cargo bench -p float-processes --bench cycle -- --warm-up-time 1 --measurement-time 3`
+
+use std::hint::black_box;
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use criterion::{criterion_group, criterion_main, Bencher, Criterion};
+use float_plant::PlantSim;
+use float_processes::acquire::{Acquisition, AcquisitionConfig};
+use float_processes::actuator::Actuator;
+use float_processes::estimator::Estimator;
+use float_processes::supervisor::Supervisor;
+use float_shared::rig::RigConfig;
+use float_shared::scenario::Scenario;
+use float_shared::wire::{
+    Bulbs, EncoderFrame, Estimate, PsdFrame, ServoCommand, SupervisorCommand, SupervisorStatus,
+    ValveCommand,
+};
+
+/// `SupervisorStatus::primitive` of a PDK step.
+const PDK: u8 = 5;
+/// Longest closed-loop run of the set-up (ticks): far more than the first PDK needs.
+const MAX_TICKS: usize = 20_000;
+
+/// One tick of the recorded run.
+#[derive(Clone, Copy)]
+struct Tick {
+    psd: PsdFrame,
+    enc: EncoderFrame,
+    bulbs: Bulbs,
+    /// The supervisor status and the valve command of the tick before (estimator inputs).
+    status_in: Option<SupervisorStatus>,
+    valves_in: Option<ValveCommand>,
+    est: Estimate,
+    cmd: SupervisorCommand,
+    status: SupervisorStatus,
+    valves: ValveCommand,
+    servos: ServoCommand,
+    /// RK4 steps per physics step the plant used in this tick.
+    n_int: usize,
+}
+
+/// The processes of the loop, without the plant.
+struct Chain {
+    acq: Acquisition,
+    est: Estimator,
+    sup: Supervisor,
+    act: Actuator,
+    last_valves: Option<ValveCommand>,
+    last_status: Option<SupervisorStatus>,
+}
+
+impl Chain {
+    /// The compute of one tick, as `closed_loop::run` does it, on the tick's frames.
+    #[inline]
+    fn tick(
+        &mut self,
+        psd: &PsdFrame,
+        enc: &EncoderFrame,
+    ) -> (SupervisorCommand, ValveCommand, ServoCommand) {
+        let bulbs = self.acq.convert(psd);
+        if let Some(s) = &self.last_status {
+            self.est.set_supervisor(s);
+        }
+        if let Some(v) = &self.last_valves {
+            self.est.set_valves(v);
+        }
+        self.est.set_encoders(enc);
+        let e = self.est.update(&bulbs);
+        let cmd = self.sup.update(&e, enc);
+        self.last_status = Some(self.sup.status());
+        self.act.on_command(&cmd, enc.stamp.tick);
+        let (v, s) = self.act.cycle(enc.stamp);
+        self.last_valves = Some(v);
+        black_box(self.sup.take_log());
+        (cmd, v, s)
+    }
+}
+
+/// The plant and the processes: the closed loop.
+struct Loop {
+    sim: PlantSim,
+    chain: Chain,
+}
+
+impl Loop {
+    /// One tick of the closed loop: the plant's sensor frames, the processes, the plant's
+    /// step.
+    #[inline]
+    fn tick(&mut self) -> (PsdFrame, EncoderFrame, SupervisorCommand) {
+        let tick_ns = (self.sim.time() * 1e9).round() as u64;
+        let mut enc = self.sim.encoder_frame();
+        let mut psd = self.sim.psd_frame();
+        enc.stamp.tick_ns = tick_ns;
+        psd.stamp.tick_ns = tick_ns;
+        let (cmd, v, s) = self.chain.tick(&psd, &enc);
+        self.sim.step(&v, &s).expect("plant tick");
+        (psd, enc, cmd)
+    }
+}
+
+/// The recorded run and the states at the window start.
+struct Setup {
+    sc: Scenario,
+    rig: RigConfig,
+    ticks: Vec<Tick>,
+    /// The window `[a, b)` of tick indices.
+    a: usize,
+    b: usize,
+    /// Per window tick: the supervisor re-plans in it.
+    replan: Vec<bool>,
+    sim: PlantSim,
+    acq: Acquisition,
+    est: Estimator,
+    act: Actuator,
+}
+
+fn new_processes(sc: &Scenario, rig: &RigConfig) -> (PlantSim, Chain) {
+    let sim = PlantSim::new(sc, rig).expect("plant");
+    let cal = float_processes::calibrate::read(&rig.resolve(&rig.psd.calibration))
+        .expect("PSD calibration");
+    let acq = Acquisition::new(cal, AcquisitionConfig::from_rig(rig, &sc.model.granite));
+    let est = Estimator::from_rig(sc, rig);
+    let sup = Supervisor::new(sc, &rig.supervisor, rig.plant.prismatic_s);
+    let act = Actuator::for_model(&rig.actuator, rig.period_ns(), &sc.model).expect("actuator");
+    (
+        sim,
+        Chain {
+            acq,
+            est,
+            sup,
+            act,
+            last_valves: None,
+            last_status: None,
+        },
+    )
+}
+
+impl Setup {
+    fn new() -> Self {
+        let sc = Scenario::default_l_assembly().expect("default scenario");
+        let rig =
+            RigConfig::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/rig.toml"))
+                .expect("config/rig.toml");
+        let (mut sim, mut ch) = new_processes(&sc, &rig);
+        let mut ticks = Vec::new();
+        let mut snaps = Vec::new();
+        let mut sup_ns = Vec::new();
+        let mut b = None;
+        while ticks.len() < MAX_TICKS && !ch.sup.finished() {
+            // The window starts at the first tracking tick of the first PDK: the tick
+            // after the one that planned the step (progress 0).
+            let planned = ticks.last().is_some_and(|t: &Tick| {
+                t.status.primitive == PDK && t.status.step <= 1 && t.status.progress == 0.0
+            });
+            if planned && snaps.is_empty() {
+                snaps.push((
+                    ticks.len(),
+                    sim.clone(),
+                    ch.acq.clone(),
+                    ch.est.clone(),
+                    ch.act.clone(),
+                ));
+            }
+            let tick_ns = (sim.time() * 1e9).round() as u64;
+            let mut enc = sim.encoder_frame();
+            let mut psd = sim.psd_frame();
+            enc.stamp.tick_ns = tick_ns;
+            psd.stamp.tick_ns = tick_ns;
+            let (status_in, valves_in) = (ch.last_status, ch.last_valves);
+            let bulbs = ch.acq.convert(&psd);
+            if let Some(s) = &status_in {
+                ch.est.set_supervisor(s);
+            }
+            if let Some(v) = &valves_in {
+                ch.est.set_valves(v);
+            }
+            ch.est.set_encoders(&enc);
+            let e = ch.est.update(&bulbs);
+            let t0 = Instant::now();
+            let cmd = ch.sup.update(&e, &enc);
+            sup_ns.push(t0.elapsed().as_nanos() as u64);
+            let status = ch.sup.status();
+            ch.last_status = Some(status);
+            ch.act.on_command(&cmd, enc.stamp.tick);
+            let (valves, servos) = ch.act.cycle(enc.stamp);
+            ch.last_valves = Some(valves);
+            let n_int = sim.integration_substeps();
+            sim.step(&valves, &servos).expect("plant tick");
+            ch.sup.take_log();
+            ticks.push(Tick {
+                psd,
+                enc,
+                bulbs,
+                status_in,
+                valves_in,
+                est: e,
+                cmd,
+                status,
+                valves,
+                servos,
+                n_int,
+            });
+            // The window ends when the docking arm goes down.
+            if !snaps.is_empty() && cmd.prismatic.iter().any(|&p| p != 0) {
+                b = Some(ticks.len() - 1);
+                break;
+            }
+        }
+        assert!(
+            ch.sup.failure().is_none(),
+            "closed loop failed: {:?}",
+            ch.sup.failure()
+        );
+        let (a, sim, acq, est, act) = snaps.pop().expect("the run reaches the first PDK");
+        let b = b.expect("the first PDK propulsion ends");
+        // In a propulsion the supervisor's progress is 0 exactly at the ticks that plan
+        // (the plan's propulsion starts at the tick's time); else it grows.
+        let replan: Vec<bool> = ticks[a..b]
+            .iter()
+            .map(|t| t.status.progress == 0.0)
+            .collect();
+        let n_re = replan.iter().filter(|&&r| r).count();
+        assert!(n_re > 0, "no re-planning tick in the window");
+        let typical_ns: Vec<u64> = (a..b)
+            .filter(|&i| !replan[i - a])
+            .map(|i| sup_ns[i])
+            .collect();
+        let typical_us = typical_ns.iter().sum::<u64>() as f64 / typical_ns.len() as f64 * 1e-3;
+        let period = rig.period_ns() as f64 * 1e-9;
+        let open = ticks[a..b]
+            .iter()
+            .filter(|t| t.valves.on_ns.iter().any(|&o| o > 0))
+            .count();
+        eprintln!(
+            "cycle bench: window = first PDK propulsion, ticks {a}..{b} (t = {:.2} .. {:.2} s, \
+             {} ticks, {open} with a valve open), {n_re} re-planning ticks at t = {:.2?} s; \
+             supervisor in the recording run (one call each): typical {:.2} us (mean), \
+             re-plans {:.0?} us; plant RK4 steps per physics step (ticks with 1, 2, 3, 4+): \
+             {:?}; {} physics steps per tick",
+            a as f64 * period,
+            b as f64 * period,
+            b - a,
+            (a..b)
+                .filter(|&i| replan[i - a])
+                .map(|i| i as f64 * period)
+                .collect::<Vec<_>>(),
+            typical_us,
+            (a..b)
+                .filter(|&i| replan[i - a])
+                .map(|i| sup_ns[i] as f64 * 1e-3)
+                .collect::<Vec<_>>(),
+            (1..=4)
+                .map(|m| {
+                    ticks[a..b]
+                        .iter()
+                        .filter(|t| t.n_int == m || (m == 4 && t.n_int > 4))
+                        .count()
+                })
+                .collect::<Vec<_>>(),
+            rig.substeps(),
+        );
+        let s = Setup {
+            sc,
+            rig,
+            ticks,
+            a,
+            b,
+            replan,
+            sim,
+            acq,
+            est,
+            act,
+        };
+        s.check();
+        s
+    }
+
+    /// A supervisor in the state it had at the window start: a new one fed the recorded
+    /// estimates and encoder frames of every tick before it.
+    fn supervisor(&self) -> Supervisor {
+        let mut sup = Supervisor::new(&self.sc, &self.rig.supervisor, self.rig.plant.prismatic_s);
+        for t in &self.ticks[..self.a] {
+            sup.update(&t.est, &t.enc);
+            sup.take_log();
+        }
+        sup
+    }
+
+    fn chain(&self) -> Chain {
+        let first = &self.ticks[self.a];
+        Chain {
+            acq: self.acq.clone(),
+            est: self.est.clone(),
+            sup: self.supervisor(),
+            act: self.act.clone(),
+            last_valves: first.valves_in,
+            last_status: first.status_in,
+        }
+    }
+
+    fn closed_loop(&self) -> Loop {
+        Loop {
+            sim: self.sim.clone(),
+            chain: self.chain(),
+        }
+    }
+
+    fn window(&self) -> &[Tick] {
+        &self.ticks[self.a..self.b]
+    }
+
+    /// The replays are the recorded run: same estimates, commands and plant output.
+    fn check(&self) {
+        let mut sup = self.supervisor();
+        let mut ch = self.chain();
+        let mut lp = self.closed_loop();
+        for t in self.window() {
+            assert_eq!(sup.update(&t.est, &t.enc), t.cmd, "supervisor replay");
+            sup.take_log();
+            let out = (t.cmd, t.valves, t.servos);
+            assert_eq!(ch.tick(&t.psd, &t.enc), out, "processes replay");
+            assert_eq!(lp.tick(), (t.psd, t.enc, t.cmd), "closed-loop replay");
+        }
+    }
+}
+
+/// Times `step` over the window's ticks for which `timed` holds, in order, from a state
+/// made by `make` (untimed); the other ticks are stepped untimed, and the state is made
+/// again when the window runs out. Consecutive timed ticks are timed as one run.
+fn replay<S, O>(
+    b: &mut Bencher,
+    n: usize,
+    timed: &dyn Fn(usize) -> bool,
+    make: &dyn Fn() -> S,
+    mut step: impl FnMut(&mut S, usize) -> O,
+) {
+    assert!((0..n).any(timed), "nothing to time");
+    b.iter_custom(|iters| {
+        let mut total = Duration::ZERO;
+        let mut left = iters;
+        while left > 0 {
+            let mut s = make();
+            let mut k = 0;
+            while k < n && left > 0 {
+                if !timed(k) {
+                    black_box(step(&mut s, k));
+                    k += 1;
+                    continue;
+                }
+                let t0 = Instant::now();
+                while k < n && left > 0 && timed(k) {
+                    black_box(step(&mut s, k));
+                    k += 1;
+                    left -= 1;
+                }
+                total += t0.elapsed();
+            }
+        }
+        total
+    })
+}
+
+fn benches(c: &mut Criterion) {
+    let s = Setup::new();
+    let w = s.window();
+    let n = w.len();
+    let all = |_: usize| true;
+    let typical = |k: usize| !s.replan[k];
+    let replan = |k: usize| s.replan[k];
+
+    let mut g = c.benchmark_group("process");
+    g.bench_function("psd_convert", |b| {
+        replay(b, n, &all, &|| s.acq.clone(), |acq, k| {
+            acq.convert(&w[k].psd)
+        })
+    });
+    g.bench_function("estimator_update", |b| {
+        replay(b, n, &all, &|| s.est.clone(), |est, k| {
+            let t = &w[k];
+            if let Some(st) = &t.status_in {
+                est.set_supervisor(st);
+            }
+            if let Some(v) = &t.valves_in {
+                est.set_valves(v);
+            }
+            est.set_encoders(&t.enc);
+            est.update(&t.bulbs)
+        })
+    });
+    g.bench_function("supervisor_typical", |b| {
+        replay(b, n, &typical, &|| s.supervisor(), |sup, k| {
+            sup.update(&w[k].est, &w[k].enc)
+        })
+    });
+    g.bench_function("supervisor_replan", |b| {
+        replay(b, n, &replan, &|| s.supervisor(), |sup, k| {
+            sup.update(&w[k].est, &w[k].enc)
+        })
+    });
+    g.bench_function("actuator_step", |b| {
+        replay(b, n, &all, &|| s.act.clone(), |act, k| {
+            let t = &w[k];
+            act.on_command(&t.cmd, t.enc.stamp.tick);
+            act.cycle(t.enc.stamp)
+        })
+    });
+    g.finish();
+
+    let mut g = c.benchmark_group("whole_cycle");
+    // PSD conversion, estimator, supervisor (typical tick) and actuator of one tick, on
+    // the recorded frames.
+    g.bench_function("processes", |b| {
+        replay(b, n, &typical, &|| s.chain(), |ch, k| {
+            ch.tick(&w[k].psd, &w[k].enc)
+        })
+    });
+    // The plant's tick alone: its sensor frames and `PlantSim::step` with the recorded
+    // commands.
+    g.bench_function("plant", |b| {
+        replay(b, n, &typical, &|| s.sim.clone(), |sim, k| {
+            let t = &w[k];
+            black_box(sim.encoder_frame());
+            black_box(sim.psd_frame());
+            sim.step(&t.valves, &t.servos).expect("plant tick")
+        })
+    });
+    // The processes and the plant's tick: the closed loop.
+    g.bench_function("processes_and_plant", |b| {
+        replay(b, n, &typical, &|| s.closed_loop(), |lp, _| lp.tick())
+    });
+    g.finish();
+}
+
+criterion_group!(cycle, benches);
+criterion_main!(cycle);
