@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use float_plant::PlantSim;
 use float_shared::boundary::{LogWriter, Record};
-use float_shared::ipc::{self, health_state, HealthPub, ProcArgs, RigNode};
+use float_shared::ipc::{self, health_state, HealthPub, ProcArgs, RigNode, TickLog, TickRecord};
 use float_shared::rig::{Clock, RigConfig};
 use float_shared::scenario::Scenario;
 use float_shared::wire::{
@@ -108,7 +108,8 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
     let rig = RigConfig::from_file(&args.rig).map_err(anyhow::Error::msg)?;
     let sc = Scenario::from_file(&rig.resolve(&rig.scenario)).map_err(anyhow::Error::msg)?;
     let mut sim = PlantSim::new(&sc, &rig).map_err(|e| anyhow::anyhow!("{e}"))?;
-    let node = RigNode::new(&rig.domain, "plant")?;
+    let node = RigNode::for_process(&rig, "plant")?;
+    let mut ticks = TickLog::create(&rig, args.run_dir.as_deref(), "plant")?;
     let psd = node.publisher::<PsdFrame>(services::HW_PSD)?;
     let enc = node.publisher::<EncoderFrame>(services::HW_ENCODERS)?;
     let truth_pub = node.publisher::<Truth>(services::TRUTH)?;
@@ -130,7 +131,9 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
         (&valves_sub, &servos_sub, &status_sub),
         &mut health,
         rec.as_mut(),
+        &mut ticks,
     );
+    ticks.flush()?;
     if let Some(rec) = rec.as_mut() {
         rec.flush()?;
         if let Some(d) = &args.run_dir {
@@ -171,6 +174,7 @@ fn tick_loop(
     ),
     health: &mut HealthPub,
     mut rec: Option<&mut Recorder>,
+    ticks: &mut TickLog,
 ) -> anyhow::Result<()> {
     let period = Duration::from_nanos(rig.period_ns());
     let timeout = Duration::from_secs_f64(rig.lockstep_timeout_ms * 1e-3);
@@ -198,6 +202,11 @@ fn tick_loop(
             Clock::Realtime => ipc::now_ns() - t0_ns,
         };
         let c0 = ipc::now_ns();
+        // When the tick was due on the monotonic clock (realtime; lockstep: none).
+        let due_ns = match rig.clock {
+            Clock::Lockstep => 0,
+            Clock::Realtime => t0_ns + rig.period_ns() * tick,
+        };
         let mut e = sim.encoder_frame();
         let mut p = sim.psd_frame();
         let tr = sim.truth();
@@ -224,6 +233,7 @@ fn tick_loop(
                 Clock::Realtime => period,
             };
         let (mut got_v, mut got_s) = (false, false);
+        let (wait0, mut valves_ns) = (ipc::now_ns(), 0);
         loop {
             for s in servos_sub.drain()? {
                 if s.stamp.tick == tick {
@@ -237,6 +247,7 @@ fn tick_loop(
                 if v.stamp.tick == tick {
                     valves = v;
                     got_v = true;
+                    valves_ns = ipc::now_ns();
                 } else if rig.clock == Clock::Realtime && v.stamp.tick < tick {
                     valves = v;
                 }
@@ -250,6 +261,7 @@ fn tick_loop(
             }
             valves_sub.wait(left.min(Duration::from_millis(50)))?;
         }
+        let wait1 = ipc::now_ns();
         if !(got_v && got_s) {
             health.health.stale += 1;
             if rig.clock == Clock::Lockstep {
@@ -296,6 +308,14 @@ fn tick_loop(
         h.cycles += 1;
         h.rejected = sim.rejected();
         h.compute_ns = ipc::now_ns() - c0;
+        ticks.push(&TickRecord {
+            tick,
+            due_ns,
+            start_ns: c0,
+            recv_ns: valves_ns,
+            sent_ns: sent,
+            compute_ns: h.compute_ns - (wait1 - wait0),
+        })?;
         health.tick()?;
     }
     Ok(())

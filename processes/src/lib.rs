@@ -1,6 +1,7 @@
 //! The `float` command line and the rig's processes.
 pub mod acquire;
 pub mod actuator;
+pub mod bench;
 pub mod calibrate;
 pub mod closed_loop;
 pub mod estimator;

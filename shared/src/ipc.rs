@@ -5,8 +5,16 @@
 //! after each send, and a [`Sub`] can block on it, so processes wake on arrival instead of
 //! spinning. Service settings (buffer, history) are fixed per service here, in one place,
 //! so publishers and subscribers always agree.
+//!
+//! How a [`Sub`] waits is the node's [`WaitMode`] (the rig's `[timing] wait`): `event`
+//! blocks on the notification, `spin` busy-polls, `hybrid` spins a short while and then
+//! blocks. Publishers notify in every mode (a blocking subscriber may listen).
+//! [`RigNode::for_process`] also pins the process to its CPU of `[timing] placement`, and
+//! [`TickLog`] writes the per-tick timing records `float bench` reads.
 
-use std::time::Duration;
+use std::io::Write;
+use std::path::Path;
+use std::time::{Duration, Instant};
 
 use iceoryx2::config::Config;
 use iceoryx2::node::NodeState;
@@ -15,6 +23,9 @@ use iceoryx2::port::notifier::Notifier;
 use iceoryx2::port::publisher::Publisher;
 use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
+
+use crate::rig::RigConfig;
+pub use crate::rig::WaitMode;
 
 /// An error of the IPC layer, with what was being done.
 #[derive(Debug, thiserror::Error)]
@@ -44,6 +55,8 @@ pub fn domain_config(domain: &str) -> Result<Config, IpcError> {
 /// A node of the rig.
 pub struct RigNode {
     node: Node<ipc::Service>,
+    wait: WaitMode,
+    spin: Duration,
 }
 
 /// How many samples a subscriber buffers, and the history a late subscriber gets.
@@ -67,7 +80,32 @@ impl RigNode {
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
             .map_err(|e| err(format!("create node {name} in domain {domain}"), e))?;
-        Ok(Self { node })
+        Ok(Self {
+            node,
+            wait: WaitMode::Event,
+            spin: Duration::ZERO,
+        })
+    }
+
+    /// The node of rig process `process`: pins the calling thread (call it first thing,
+    /// before any thread is started, so every later thread inherits the CPU) to its CPU
+    /// of `[timing] placement`, and makes its ports wait as `[timing] wait` says.
+    pub fn for_process(rig: &RigConfig, process: &str) -> Result<Self, IpcError> {
+        let cpu = rig
+            .timing
+            .cpu_of(process)
+            .map_err(|e| err(format!("placement of {process}"), e))?;
+        if let Some(c) = cpu {
+            pin_to_cpu(c).map_err(|e| err(format!("pin {process} to CPU {c}"), e))?;
+        }
+        Ok(Self::new(&rig.domain, process)?.with_wait(rig.timing.wait, rig.timing.hybrid_spin()))
+    }
+
+    /// Ports created from now on wait with `mode` (`spin`: spin time of `hybrid`).
+    pub fn with_wait(mut self, mode: WaitMode, spin: Duration) -> Self {
+        self.wait = mode;
+        self.spin = spin;
+        self
     }
 
     fn events(
@@ -146,6 +184,8 @@ impl RigNode {
         Ok(Sub {
             subscriber,
             listener,
+            wait: self.wait,
+            spin: self.spin,
             service: service.to_string(),
         })
     }
@@ -159,7 +199,9 @@ pub struct Pub<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> {
 }
 
 impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Pub<T> {
-    /// Sends a copy of `value` and wakes the subscribers.
+    /// Sends a copy of `value` and wakes the subscribers. The notification follows the
+    /// sample, so a spinning subscriber sees the sample before it; it is sent whatever the
+    /// node's wait mode, for subscribers that block (the replay source, tools).
     pub fn send(&self, value: T) -> Result<(), IpcError> {
         let sample = self
             .publisher
@@ -180,6 +222,8 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Pub<T> {
 pub struct Sub<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> {
     subscriber: Subscriber<ipc::Service, T, ()>,
     listener: Listener<ipc::Service>,
+    wait: WaitMode,
+    spin: Duration,
     service: String,
 }
 
@@ -202,23 +246,57 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Sub<T> {
         Ok(v)
     }
 
-    /// Blocks until a sample is buffered or `timeout` passes; returns whether one is.
+    fn has_samples(&self) -> Result<bool, IpcError> {
+        self.subscriber
+            .has_samples()
+            .map_err(|e| err(format!("poll {}", self.service), e))
+    }
+
+    /// Waits until a sample is buffered or `timeout` passes; returns whether one is. How
+    /// it waits is the node's [`WaitMode`]: `event` blocks on the notification, `spin`
+    /// polls until the timeout (or SIGTERM), `hybrid` polls for its spin time, then blocks.
+    pub fn wait(&self, timeout: Duration) -> Result<bool, IpcError> {
+        let deadline = Instant::now() + timeout;
+        match self.wait {
+            WaitMode::Event => self.block(deadline),
+            WaitMode::Spin => self.spin_until(deadline),
+            WaitMode::Hybrid => {
+                if self.spin_until(deadline.min(Instant::now() + self.spin))? {
+                    // Take the notification of this sample too, so the next blocking wait
+                    // does not wake on it.
+                    let _ = self.listener.try_wait(|_| {});
+                    return Ok(true);
+                }
+                self.block(deadline)
+            }
+        }
+    }
+
+    /// Polls until a sample is buffered, `deadline` passes or SIGTERM comes.
+    fn spin_until(&self, deadline: Instant) -> Result<bool, IpcError> {
+        loop {
+            if self.has_samples()? {
+                return Ok(true);
+            }
+            if termination_requested() || Instant::now() >= deadline {
+                return Ok(false);
+            }
+            std::hint::spin_loop();
+        }
+    }
+
+    /// Blocks until a sample is buffered or `deadline` passes.
     ///
     /// A notification can be left over from a sample already taken with `try_recv`, so a
     /// wake-up is only believed when a sample is there; otherwise it waits again for the
     /// rest of the timeout.
-    pub fn wait(&self, timeout: Duration) -> Result<bool, IpcError> {
-        let deadline = std::time::Instant::now() + timeout;
+    fn block(&self, deadline: Instant) -> Result<bool, IpcError> {
         loop {
-            if self
-                .subscriber
-                .has_samples()
-                .map_err(|e| err(format!("poll {}", self.service), e))?
-            {
+            if self.has_samples()? {
                 let _ = self.listener.try_wait(|_| {});
                 return Ok(true);
             }
-            let left = deadline.saturating_duration_since(std::time::Instant::now());
+            let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {
                 return Ok(false);
             }
@@ -446,5 +524,206 @@ impl ProcArgs {
             .iter()
             .find(|(k, _)| k == key)
             .map(|(_, v)| v.as_str())
+    }
+}
+
+/// A CPU set as `sched_{get,set}affinity` take it (1024 CPUs).
+#[repr(C)]
+struct CpuSet([u64; 16]);
+
+extern "C" {
+    fn sched_getaffinity(pid: i32, size: usize, mask: *mut CpuSet) -> i32;
+    fn sched_setaffinity(pid: i32, size: usize, mask: *const CpuSet) -> i32;
+}
+
+/// The CPUs this thread may run on, ascending (all of 0..N if the kernel does not say).
+pub fn allowed_cpus() -> Vec<usize> {
+    let mut set = CpuSet([0; 16]);
+    // SAFETY: the kernel writes at most `size` bytes into the valid set it is given.
+    let r = unsafe { sched_getaffinity(0, std::mem::size_of::<CpuSet>(), &mut set) };
+    if r != 0 {
+        let n = std::thread::available_parallelism().map_or(1, |n| n.get());
+        return (0..n).collect();
+    }
+    (0..1024)
+        .filter(|c| set.0[c / 64] & (1u64 << (c % 64)) != 0)
+        .collect()
+}
+
+/// Pins the calling thread to `cpu` (threads it starts later inherit it).
+pub fn pin_to_cpu(cpu: usize) -> Result<(), String> {
+    if cpu >= 1024 {
+        return Err(format!("CPU {cpu} is out of range"));
+    }
+    let mut set = CpuSet([0; 16]);
+    set.0[cpu / 64] |= 1u64 << (cpu % 64);
+    // SAFETY: sched_setaffinity reads the valid set it is given.
+    let r = unsafe { sched_setaffinity(0, std::mem::size_of::<CpuSet>(), &set) };
+    if r == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error().to_string())
+    }
+}
+
+/// One cycle of one process, as `float bench` reads it (all times [`now_ns`]; 0 = none).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct TickRecord {
+    /// The hardware tick the cycle is for.
+    pub tick: u64,
+    /// The plant: when the tick was due. Others: 0.
+    pub due_ns: u64,
+    /// The cycle began: the plant woke for the tick; the others took their input.
+    pub start_ns: u64,
+    /// The input that ends this process's hop was taken: the plant, the valve command of
+    /// this tick; the actuator, the supervisor's command of this tick; the others, their
+    /// input (= `start_ns`). 0: it did not come in time.
+    pub recv_ns: u64,
+    /// The `sent_ns` stamped on the output (just before it was published).
+    pub sent_ns: u64,
+    /// The cycle's work: from taking the input to stamping the output (publishing not
+    /// included: a woken subscriber may preempt the publisher). The plant: its whole
+    /// busy time in the tick (frames, publishing, records, physics), the wait for the
+    /// actuation excluded.
+    pub compute_ns: u64,
+}
+
+const TICK_MAGIC: &[u8; 8] = b"FLTTICK1";
+
+/// The per-tick timing records of one process, `timing_<process>.bin` in the run folder,
+/// written only when the rig's `[timing] record` is set (otherwise every call is a no-op).
+/// Records go through a 1 MiB buffer (20000 ticks) and are flushed on [`TickLog::flush`]
+/// and on drop; a restarted process appends to its file.
+pub struct TickLog {
+    out: Option<std::io::BufWriter<std::fs::File>>,
+}
+
+impl TickLog {
+    /// The log of `process`, or a no-op log without `[timing] record` or a run folder.
+    pub fn create(rig: &RigConfig, run_dir: Option<&Path>, process: &str) -> std::io::Result<Self> {
+        let Some(dir) = run_dir.filter(|_| rig.timing.record) else {
+            return Ok(Self { out: None });
+        };
+        let path = dir.join(format!("timing_{process}.bin"));
+        let f = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&path)?;
+        let empty = f.metadata()?.len() == 0;
+        let mut out = std::io::BufWriter::with_capacity(1 << 20, f);
+        if empty {
+            out.write_all(TICK_MAGIC)?;
+        }
+        Ok(Self { out: Some(out) })
+    }
+
+    /// Whether records are written.
+    pub fn enabled(&self) -> bool {
+        self.out.is_some()
+    }
+
+    /// Appends one record.
+    #[inline]
+    pub fn push(&mut self, r: &TickRecord) -> std::io::Result<()> {
+        let Some(out) = self.out.as_mut() else {
+            return Ok(());
+        };
+        let mut b = [0u8; 48];
+        for (i, v) in [
+            r.tick,
+            r.due_ns,
+            r.start_ns,
+            r.recv_ns,
+            r.sent_ns,
+            r.compute_ns,
+        ]
+        .iter()
+        .enumerate()
+        {
+            b[8 * i..8 * i + 8].copy_from_slice(&v.to_le_bytes());
+        }
+        out.write_all(&b)
+    }
+
+    /// Writes the buffered records out.
+    pub fn flush(&mut self) -> std::io::Result<()> {
+        match self.out.as_mut() {
+            Some(o) => o.flush(),
+            None => Ok(()),
+        }
+    }
+}
+
+/// Reads a file written by [`TickLog`] (a torn last record is dropped).
+pub fn read_tick_log(path: &Path) -> std::io::Result<Vec<TickRecord>> {
+    let b = std::fs::read(path)?;
+    if b.len() < 8 || &b[..8] != TICK_MAGIC {
+        return Err(std::io::Error::new(
+            std::io::ErrorKind::InvalidData,
+            format!("{}: not a tick log", path.display()),
+        ));
+    }
+    let u = |c: &[u8], i: usize| u64::from_le_bytes(c[8 * i..8 * i + 8].try_into().unwrap());
+    Ok(b[8..]
+        .chunks_exact(48)
+        .map(|c| TickRecord {
+            tick: u(c, 0),
+            due_ns: u(c, 1),
+            start_ns: u(c, 2),
+            recv_ns: u(c, 3),
+            sent_ns: u(c, 4),
+            compute_ns: u(c, 5),
+        })
+        .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tick_logs_round_trip_and_are_off_by_default() {
+        let dir = std::env::temp_dir().join(format!("float-ticklog-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut rig: RigConfig = toml::from_str("").unwrap();
+        let mut off = TickLog::create(&rig, Some(&dir), "psd").unwrap();
+        assert!(!off.enabled());
+        off.push(&TickRecord::default()).unwrap();
+        assert!(!dir.join("timing_psd.bin").exists());
+        rig.timing.record = true;
+        let r = |k: u64| TickRecord {
+            tick: k,
+            due_ns: 1,
+            start_ns: 2,
+            recv_ns: 3,
+            sent_ns: 4 + k,
+            compute_ns: 5,
+        };
+        for k in 0..2 {
+            // A restart appends.
+            let mut log = TickLog::create(&rig, Some(&dir), "psd").unwrap();
+            log.push(&r(k)).unwrap();
+            log.flush().unwrap();
+        }
+        let back = read_tick_log(&dir.join("timing_psd.bin")).unwrap();
+        assert_eq!(back, vec![r(0), r(1)]);
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+
+    #[test]
+    fn this_thread_can_be_pinned_to_a_cpu_it_may_use() {
+        let cpus = allowed_cpus();
+        assert!(!cpus.is_empty());
+        // In a thread of its own, so the test harness's other threads keep their CPUs.
+        let c = cpus[cpus.len() - 1];
+        let got = std::thread::spawn(move || {
+            pin_to_cpu(c).unwrap();
+            allowed_cpus()
+        })
+        .join()
+        .unwrap();
+        assert_eq!(got, vec![c]);
+        assert!(pin_to_cpu(5000).is_err());
     }
 }

@@ -1,5 +1,6 @@
 //! The rig configuration (`config/rig.toml`): what stands behind the hardware boundary,
-//! the clock, the rates, and each process's parameters.
+//! the clock, the rates, each process's parameters, and how the processes wait and where
+//! they run (`[timing]`).
 //!
 //! Every field has a default; unknown keys are errors; [`RigConfig::validate`] collects
 //! every problem with its path.
@@ -45,7 +46,7 @@ fn d_physics() -> f64 {
     1000.0
 }
 fn d_timeout() -> f64 {
-    2000.0
+    10000.0
 }
 fn d_domain() -> String {
     "float_".into()
@@ -286,6 +287,182 @@ impl Default for Processes {
     }
 }
 
+/// The processes of the set, in pipeline order: the order a CPU list of
+/// [`TimingConfig::placement`] is applied in.
+pub const PIPELINE: [&str; 5] = ["plant", "psd", "estimator", "supervisor", "actuator"];
+
+/// How a process waits for its next input ([`crate::ipc::Sub::wait`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum WaitMode {
+    /// Block until the publisher's notification wakes it: no CPU while idle, a kernel
+    /// wake-up per sample.
+    #[default]
+    Event,
+    /// Busy-poll for the sample until the timeout: the lowest latency, a whole CPU per
+    /// waiting process, for hosts with cores to spare.
+    Spin,
+    /// Busy-poll for `hybrid_spin_us`, then block as `event`.
+    Hybrid,
+}
+
+impl WaitMode {
+    /// The name used in rig files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            WaitMode::Event => "event",
+            WaitMode::Spin => "spin",
+            WaitMode::Hybrid => "hybrid",
+        }
+    }
+
+    /// Parses a name of [`WaitMode::name`].
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "event" => Some(WaitMode::Event),
+            "spin" => Some(WaitMode::Spin),
+            "hybrid" => Some(WaitMode::Hybrid),
+            _ => None,
+        }
+    }
+}
+
+/// Where the processes run, as written in the rig file: `"none"` (no pinning),
+/// `"one-core"` (all on the last CPU this process may use), `"spread"` (round-robin over
+/// the CPUs it may use, in pipeline order), or a CPU list (`[0, 1]` or `"0,1"`), applied
+/// round-robin in pipeline order: one entry pins every process to that CPU, five give
+/// each process its own.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(untagged)]
+pub enum Placement {
+    /// A name, or a CPU list written as text.
+    Named(String),
+    /// A CPU list.
+    Cpus(Vec<i64>),
+}
+
+impl Default for Placement {
+    fn default() -> Self {
+        Placement::Named("none".into())
+    }
+}
+
+impl Placement {
+    /// The CPU of each process of [`PIPELINE`] on a host whose usable CPUs are `allowed`
+    /// (ascending); `None` when nothing is pinned.
+    pub fn resolve(&self, allowed: &[usize]) -> Result<Option<[usize; 5]>, String> {
+        let list: Vec<i64> = match self {
+            Placement::Named(s) => match s.trim() {
+                "none" => return Ok(None),
+                "one-core" => match allowed.last() {
+                    Some(c) => vec![*c as i64],
+                    None => return Err("no usable CPU found".into()),
+                },
+                "spread" => allowed.iter().map(|c| *c as i64).collect(),
+                t => t
+                    .split(',')
+                    .map(|x| x.trim().parse::<i64>())
+                    .collect::<Result<Vec<_>, _>>()
+                    .map_err(|_| {
+                        format!(
+                            "expected \"none\", \"one-core\", \"spread\" or a list of CPUs such as \"0,1\" (got {t:?})"
+                        )
+                    })?,
+            },
+            Placement::Cpus(v) => v.clone(),
+        };
+        if list.is_empty() {
+            return Err("the CPU list is empty".into());
+        }
+        let mut out = [0usize; 5];
+        for (i, o) in out.iter_mut().enumerate() {
+            let c = list[i % list.len()];
+            if c < 0 || !allowed.contains(&(c as usize)) {
+                return Err(format!(
+                    "CPU {c} (for {}) is not one this host lets the rig use ({})",
+                    PIPELINE[i],
+                    cpu_list_text(allowed)
+                ));
+            }
+            *o = c as usize;
+        }
+        Ok(Some(out))
+    }
+}
+
+/// `0-3,6` style text of a CPU set.
+pub fn cpu_list_text(cpus: &[usize]) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < cpus.len() {
+        let mut j = i;
+        while j + 1 < cpus.len() && cpus[j + 1] == cpus[j] + 1 {
+            j += 1;
+        }
+        parts.push(if j > i {
+            format!("{}-{}", cpus[i], cpus[j])
+        } else {
+            cpus[i].to_string()
+        });
+        i = j + 1;
+    }
+    if parts.is_empty() {
+        "none".into()
+    } else {
+        parts.join(",")
+    }
+}
+
+fn d_hybrid_spin_us() -> f64 {
+    50.0
+}
+
+/// How the processes wait and where they run (`[timing]`). The defaults are what a shared
+/// host wants: event waits, no pinning, no per-tick records.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TimingConfig {
+    /// How every process waits for its input. Default `event`.
+    #[serde(default)]
+    pub wait: WaitMode,
+    /// With `hybrid`: how long to spin before blocking (us). Default 50.
+    #[serde(default = "d_hybrid_spin_us")]
+    pub hybrid_spin_us: f64,
+    /// CPU placement of the processes. Default `"none"`.
+    #[serde(default)]
+    pub placement: Placement,
+    /// Each process writes one record per tick (`timing_<process>.bin` in the run folder:
+    /// receive, send and compute times) for `float bench`. Default false.
+    #[serde(default)]
+    pub record: bool,
+}
+
+impl Default for TimingConfig {
+    fn default() -> Self {
+        Self {
+            wait: WaitMode::Event,
+            hybrid_spin_us: d_hybrid_spin_us(),
+            placement: Placement::default(),
+            record: false,
+        }
+    }
+}
+
+impl TimingConfig {
+    /// The CPU `process` is pinned to on this host, if any.
+    pub fn cpu_of(&self, process: &str) -> Result<Option<usize>, String> {
+        let Some(cpus) = self.placement.resolve(&crate::ipc::allowed_cpus())? else {
+            return Ok(None);
+        };
+        Ok(PIPELINE.iter().position(|p| *p == process).map(|i| cpus[i]))
+    }
+
+    /// The spin time of `hybrid`.
+    pub fn hybrid_spin(&self) -> std::time::Duration {
+        std::time::Duration::from_secs_f64(self.hybrid_spin_us.max(0.0) * 1e-6)
+    }
+}
+
 /// The rig configuration.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -332,6 +509,9 @@ pub struct RigConfig {
     /// Launch settings.
     #[serde(default)]
     pub processes: Processes,
+    /// Wait strategy, CPU placement, per-tick timing records.
+    #[serde(default)]
+    pub timing: TimingConfig,
     /// The folder the rig file is in (set when loaded), to resolve relative paths.
     #[serde(skip)]
     pub base_dir: PathBuf,
@@ -476,6 +656,16 @@ impl RigConfig {
                 1e3 / self.control_rate_hz
             ));
         }
+        let t = &self.timing;
+        if !t.hybrid_spin_us.is_finite() || t.hybrid_spin_us < 0.0 || t.hybrid_spin_us > 1e6 {
+            out.push(format!(
+                "timing.hybrid_spin_us: must be within 0..1000000 (got {})",
+                t.hybrid_spin_us
+            ));
+        }
+        if let Err(e) = t.placement.resolve(&crate::ipc::allowed_cpus()) {
+            out.push(format!("timing.placement: {e}"));
+        }
         out
     }
 }
@@ -498,6 +688,53 @@ mod tests {
             toml::from_str("control_rate_hz = 300.0\nphysics_rate_hz = 1000.0").unwrap();
         let p = cfg.validate();
         assert!(p.iter().any(|m| m.starts_with("physics_rate_hz")), "{p:?}");
+    }
+
+    #[test]
+    fn timing_defaults_to_event_waits_and_no_pinning() {
+        let cfg: RigConfig = toml::from_str("").unwrap();
+        assert_eq!(cfg.timing.wait, WaitMode::Event);
+        assert!(!cfg.timing.record);
+        assert_eq!(cfg.timing.placement.resolve(&[0, 1]), Ok(None));
+        assert_eq!(cfg.timing.cpu_of("plant"), Ok(None));
+    }
+
+    #[test]
+    fn placements_resolve_in_pipeline_order() {
+        let p = |s: &str| toml::from_str::<TimingConfig>(s).unwrap().placement;
+        let allowed = [0, 1, 2];
+        assert_eq!(
+            p("placement = \"one-core\"").resolve(&allowed),
+            Ok(Some([2; 5]))
+        );
+        assert_eq!(
+            p("placement = \"spread\"").resolve(&allowed),
+            Ok(Some([0, 1, 2, 0, 1]))
+        );
+        assert_eq!(
+            p("placement = \"1, 0\"").resolve(&allowed),
+            Ok(Some([1, 0, 1, 0, 1]))
+        );
+        assert_eq!(p("placement = [2]").resolve(&allowed), Ok(Some([2; 5])));
+        let e = p("placement = [0, 7]").resolve(&allowed).unwrap_err();
+        assert!(e.contains("CPU 7 (for psd)") && e.contains("0-2"), "{e}");
+        assert!(p("placement = \"everywhere\"").resolve(&allowed).is_err());
+        assert!(p("placement = []").resolve(&allowed).is_err());
+    }
+
+    #[test]
+    fn bad_timing_is_named() {
+        let cfg: RigConfig =
+            toml::from_str("[timing]\nwait = \"spin\"\nhybrid_spin_us = -1\nplacement = [100000]")
+                .unwrap();
+        let p = cfg.validate();
+        assert!(
+            p.iter().any(|m| m.starts_with("timing.hybrid_spin_us")),
+            "{p:?}"
+        );
+        assert!(p.iter().any(|m| m.starts_with("timing.placement")), "{p:?}");
+        assert!(toml::from_str::<RigConfig>("[timing]\nwait = \"poll\"").is_err());
+        assert!(toml::from_str::<RigConfig>("[timing]\npinning = 1").is_err());
     }
 
     #[test]

@@ -11,7 +11,7 @@
 use std::time::Duration;
 
 use float_processes::actuator::Actuator;
-use float_shared::ipc::{self, health_state, HealthPub, ProcArgs, RigNode};
+use float_shared::ipc::{self, health_state, HealthPub, ProcArgs, RigNode, TickLog, TickRecord};
 use float_shared::rig::{Clock, RigConfig};
 use float_shared::scenario::Scenario;
 use float_shared::wire::{services, EncoderFrame, ServoCommand, SupervisorCommand, ValveCommand};
@@ -42,7 +42,8 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
     }
     let mut act = Actuator::try_new(&rig.actuator, rig.period_ns(), max_thrust, limits)
         .map_err(anyhow::Error::msg)?;
-    let node = RigNode::new(&rig.domain, "actuator")?;
+    let node = RigNode::for_process(&rig, "actuator")?;
+    let mut tick_log = TickLog::create(&rig, args.run_dir.as_deref(), "actuator")?;
     let ticks = node.subscriber::<EncoderFrame>(services::HW_ENCODERS)?;
     let commands = node.subscriber::<SupervisorCommand>(services::COMMAND)?;
     let servos = node.publisher::<ServoCommand>(services::HW_SERVOS)?;
@@ -64,12 +65,17 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
             continue;
         };
         let tick = frame.stamp.tick;
+        let woke_ns = ipc::now_ns();
+        let mut cmd_ns = 0;
         let deadline = std::time::Instant::now() + wait;
         loop {
             let mut got = false;
             for c in commands.drain()? {
                 act.on_command(&c, tick);
                 got |= c.stamp.tick >= tick;
+            }
+            if got {
+                cmd_ns = ipc::now_ns();
             }
             if got || ipc::termination_requested() {
                 break;
@@ -96,6 +102,14 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
         };
         h.msg = health.health.msg;
         health.health = h;
+        tick_log.push(&TickRecord {
+            tick,
+            due_ns: 0,
+            start_ns: woke_ns,
+            recv_ns: cmd_ns,
+            sent_ns: now,
+            compute_ns: now - t0,
+        })?;
         if safe != was_safe {
             was_safe = safe;
             let line = act.status_line();
@@ -104,6 +118,7 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
         }
         health.tick()?;
     }
+    tick_log.flush()?;
     health.set(health_state::STOPPED, "stopped: valves closed")?;
     Ok(())
 }

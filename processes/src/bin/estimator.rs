@@ -9,7 +9,7 @@
 use std::time::Duration;
 
 use float_processes::estimator::Estimator;
-use float_shared::ipc::{self, health_state, HealthPub, ProcArgs, RigNode};
+use float_shared::ipc::{self, health_state, HealthPub, ProcArgs, RigNode, TickLog, TickRecord};
 use float_shared::rig::RigConfig;
 use float_shared::scenario::Scenario;
 use float_shared::wire::{services, Bulbs, EncoderFrame, Estimate, SupervisorStatus, ValveCommand};
@@ -28,7 +28,8 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
     let rig = RigConfig::from_file(&args.rig).map_err(anyhow::Error::msg)?;
     let sc = Scenario::from_file(&rig.resolve(&rig.scenario)).map_err(anyhow::Error::msg)?;
     let mut est = Estimator::from_rig(&sc, &rig);
-    let node = RigNode::new(&rig.domain, "estimator")?;
+    let node = RigNode::for_process(&rig, "estimator")?;
+    let mut ticks = TickLog::create(&rig, args.run_dir.as_deref(), "estimator")?;
     let bulbs = node.subscriber::<Bulbs>(services::BULBS)?;
     let encoders = node.subscriber::<EncoderFrame>(services::HW_ENCODERS)?;
     let valves = node.subscriber::<ValveCommand>(services::HW_VALVES)?;
@@ -109,9 +110,18 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
             h.stale += 0;
             h.compute_ns = ipc::now_ns() - t0;
             h.state = health_state::RUNNING;
+            ticks.push(&TickRecord {
+                tick: b.stamp.tick,
+                due_ns: 0,
+                start_ns: t0,
+                recv_ns: t0,
+                sent_ns: out.stamp.sent_ns,
+                compute_ns: out.stamp.sent_ns - t0,
+            })?;
             health.tick()?;
         }
     }
+    ticks.flush()?;
     if let Some(mut f) = record {
         use std::io::Write;
         f.flush()?;

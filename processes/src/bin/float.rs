@@ -62,6 +62,39 @@ enum Cmd {
         #[arg(long)]
         quiet: bool,
     },
+    /// Latency benchmark: the process set in realtime with per-tick timing records, bare
+    /// iceoryx2 and Unix-socket hops as baselines, a host-stall detector, and the lockstep
+    /// real-time factor; prints a table, writes CSV files and a latency CDF plot.
+    Bench {
+        /// Rig configuration. Default: config/rig.toml.
+        #[arg(default_value = "config/rig.toml")]
+        rig: PathBuf,
+        /// Control rate (Hz). Default: the rig's control_rate_hz.
+        #[arg(long)]
+        rate: Option<f64>,
+        /// Seconds of the realtime run.
+        #[arg(long, default_value_t = 10.0)]
+        duration: f64,
+        /// Seconds of each baseline. Default: --duration.
+        #[arg(long)]
+        baseline_duration: Option<f64>,
+        /// Wait strategy: event, spin or hybrid. Default: the rig's [timing] wait.
+        #[arg(long)]
+        wait: Option<String>,
+        /// CPU placement: none, one-core, spread, or a CPU list such as 0,1 (round-robin
+        /// over plant, psd, estimator, supervisor, actuator). Default: the rig's.
+        #[arg(long)]
+        placement: Option<String>,
+        /// An oversleep of the stall detector above this is a host stall (us).
+        #[arg(long, default_value_t = 500.0)]
+        stall_us: f64,
+        /// Output folder (an earlier bench folder there is replaced). Default: runs/bench-<time>.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Do not run the lockstep L assembly.
+        #[arg(long)]
+        skip_lockstep: bool,
+    },
     /// Fit the PSD calibration: from measured points (CSV `x,y,v1,v2,v3,v4`) or, with
     /// --synthesize, from the emulated sensor of a rig (a bulb on a grid of known points).
     Calibrate {
@@ -116,6 +149,27 @@ fn main() -> ExitCode {
             max_wall,
             quiet,
         } => cmd_up(&rig, check, out, max_wall, quiet),
+        Cmd::Bench {
+            rig,
+            rate,
+            duration,
+            baseline_duration,
+            wait,
+            placement,
+            stall_us,
+            out,
+            skip_lockstep,
+        } => cmd_bench(
+            rig,
+            rate,
+            duration,
+            baseline_duration,
+            wait.as_deref(),
+            placement,
+            stall_us,
+            out,
+            skip_lockstep,
+        ),
         Cmd::Calibrate {
             rig,
             points,
@@ -332,5 +386,41 @@ fn cmd_calibrate(
         max * 1e3,
         path.display()
     );
+    Ok(())
+}
+
+#[allow(clippy::too_many_arguments)]
+fn cmd_bench(
+    rig: PathBuf,
+    rate: Option<f64>,
+    duration: f64,
+    baseline_duration: Option<f64>,
+    wait: Option<&str>,
+    placement: Option<String>,
+    stall_us: f64,
+    out: Option<PathBuf>,
+    skip_lockstep: bool,
+) -> Result<(), Failure> {
+    use float_processes::bench;
+    let wait = match wait {
+        None => None,
+        Some(w) => Some(float_shared::rig::WaitMode::parse(w).ok_or_else(|| {
+            bad_input(format!("--wait must be event, spin or hybrid (got {w:?})"))
+        })?),
+    };
+    let opts = bench::BenchOptions {
+        rig,
+        rate,
+        duration,
+        baseline_duration,
+        wait,
+        placement,
+        stall_us,
+        out,
+        skip_lockstep,
+    };
+    let prepared = bench::prepare(&opts).map_err(bad_input)?;
+    float_shared::ipc::install_termination_handler();
+    bench::run(&prepared).map_err(|e| runtime(format!("{e:#}")))?;
     Ok(())
 }

@@ -8,7 +8,7 @@
 use std::time::Duration;
 
 use float_processes::acquire::{Acquisition, AcquisitionConfig};
-use float_shared::ipc::{self, health_state, HealthPub, ProcArgs, RigNode};
+use float_shared::ipc::{self, health_state, HealthPub, ProcArgs, RigNode, TickLog, TickRecord};
 use float_shared::rig::RigConfig;
 use float_shared::scenario::Scenario;
 use float_shared::wire::{services, Bulbs, PsdFrame};
@@ -30,7 +30,8 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
     let cal = float_processes::calibrate::read(&cal_path)
         .map_err(|e| anyhow::anyhow!("{e} (run `float calibrate` to make one)"))?;
     let mut acq = Acquisition::new(cal, AcquisitionConfig::from_rig(&rig, &sc.model.granite));
-    let node = RigNode::new(&rig.domain, "psd")?;
+    let node = RigNode::for_process(&rig, "psd")?;
+    let mut ticks = TickLog::create(&rig, args.run_dir.as_deref(), "psd")?;
     let frames = node.subscriber::<PsdFrame>(services::HW_PSD)?;
     let bulbs = node.publisher::<Bulbs>(services::BULBS)?;
     let mut health = HealthPub::new(&node, "psd", 10)?;
@@ -59,9 +60,18 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
             h.rejected = acq.counters().rejected;
             h.compute_ns = ipc::now_ns() - t0;
             h.state = health_state::RUNNING;
+            ticks.push(&TickRecord {
+                tick: f.stamp.tick,
+                due_ns: 0,
+                start_ns: t0,
+                recv_ns: t0,
+                sent_ns: b.stamp.sent_ns,
+                compute_ns: b.stamp.sent_ns - t0,
+            })?;
             health.tick()?;
         }
     }
+    ticks.flush()?;
     health.set(health_state::STOPPED, "stopped")?;
     Ok(())
 }

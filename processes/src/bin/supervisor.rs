@@ -11,7 +11,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use float_processes::supervisor::Supervisor;
-use float_shared::ipc::{self, health_state, HealthPub, ProcArgs, RigNode};
+use float_shared::ipc::{self, health_state, HealthPub, ProcArgs, RigNode, TickLog, TickRecord};
 use float_shared::rig::RigConfig;
 use float_shared::scenario::Scenario;
 use float_shared::wire::{services, EncoderFrame, Estimate, SupervisorCommand, SupervisorStatus};
@@ -29,7 +29,8 @@ fn main() {
 fn run(args: &ProcArgs) -> anyhow::Result<()> {
     let rig = RigConfig::from_file(&args.rig).map_err(anyhow::Error::msg)?;
     let sc = Scenario::from_file(&rig.resolve(&rig.scenario)).map_err(anyhow::Error::msg)?;
-    let node = RigNode::new(&rig.domain, "supervisor")?;
+    let node = RigNode::for_process(&rig, "supervisor")?;
+    let mut ticks = TickLog::create(&rig, args.run_dir.as_deref(), "supervisor")?;
     let state = node.subscriber::<Estimate>(services::STATE)?;
     let encoders = node.subscriber::<EncoderFrame>(services::HW_ENCODERS)?;
     let status_pub = node.publisher::<SupervisorStatus>(services::SUPERVISOR)?;
@@ -101,6 +102,14 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
             h.stamp = est.stamp;
             h.compute_ns = ipc::now_ns() - t0;
             h.state = health_state::RUNNING;
+            ticks.push(&TickRecord {
+                tick: est.stamp.tick,
+                due_ns: 0,
+                start_ns: t0,
+                recv_ns: t0,
+                sent_ns: now,
+                compute_ns: now - t0,
+            })?;
             if let Some(f) = log.as_mut() {
                 for l in sup.take_log() {
                     write!(
@@ -141,6 +150,7 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
     if let Some(mut f) = log {
         f.flush()?;
     }
+    ticks.flush()?;
     health.set(health_state::STOPPED, "stopped")?;
     Ok(())
 }

@@ -1,0 +1,315 @@
+//! One side of a bare one-way hop, for the baselines of `float bench`: a sender that
+//! publishes one sample per period (as the plant ticks) and a receiver that waits for them
+//! with a wait strategy of the rig and records when each arrived.
+//!
+//! ```text
+//! bench_peer --role send|recv --transport iox|uds --out FILE [--domain D] [--socket PATH]
+//!            [--rate HZ] [--count N] [--wait event|spin|hybrid] [--spin-us US] [--cpu N]
+//! ```
+//!
+//! `iox` goes through the rig's own [`float_shared::ipc`] `Pub`/`Sub` (service
+//! `float/bench/hop`, payload [`Estimate`], 440 bytes: the largest on the control path), so
+//! the hop costs what one hop of the rig costs without the process's work. `uds` sends the
+//! same 440 bytes as a Unix datagram. The receiver writes `FILE.ready` once it can receive,
+//! then `FILE` (CSV `seq,sent_ns,recv_ns`) when the sender's end marker came or it gave up.
+
+use std::io::Write;
+use std::os::fd::AsRawFd;
+use std::os::unix::net::UnixDatagram;
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+use float_shared::ipc::{self, RigNode, WaitMode};
+use float_shared::wire::Estimate;
+
+/// The service of the iceoryx2 hop.
+const SERVICE: &str = "float/bench/hop";
+/// The bytes of one sample (as the iceoryx2 payload).
+const SIZE: usize = std::mem::size_of::<Estimate>();
+/// The end marker's sequence number.
+const END: u64 = u64::MAX;
+
+struct Args {
+    role: String,
+    transport: String,
+    out: PathBuf,
+    domain: String,
+    socket: PathBuf,
+    rate: f64,
+    count: u64,
+    wait: WaitMode,
+    spin: Duration,
+    cpu: Option<usize>,
+}
+
+fn usage(msg: &str) -> ! {
+    eprintln!(
+        "bench_peer: {msg}\nusage: bench_peer --role send|recv --transport iox|uds --out FILE \
+         [--domain D] [--socket PATH] [--rate HZ] [--count N] [--wait event|spin|hybrid] \
+         [--spin-us US] [--cpu N]"
+    );
+    std::process::exit(2)
+}
+
+fn parse() -> Args {
+    let mut a = Args {
+        role: String::new(),
+        transport: String::new(),
+        out: PathBuf::new(),
+        domain: "float_".into(),
+        socket: std::env::temp_dir().join("float-bench.sock"),
+        rate: 100.0,
+        count: 1000,
+        wait: WaitMode::Event,
+        spin: Duration::from_micros(50),
+        cpu: None,
+    };
+    let mut it = std::env::args().skip(1);
+    while let Some(k) = it.next() {
+        let Some(v) = it.next() else {
+            usage(&format!("{k} needs a value"))
+        };
+        let num = |v: &str| -> f64 {
+            v.parse()
+                .unwrap_or_else(|_| usage(&format!("{k}: not a number: {v}")))
+        };
+        match k.as_str() {
+            "--role" => a.role = v,
+            "--transport" => a.transport = v,
+            "--out" => a.out = v.into(),
+            "--domain" => a.domain = v,
+            "--socket" => a.socket = v.into(),
+            "--rate" => a.rate = num(&v),
+            "--count" => a.count = num(&v) as u64,
+            "--wait" => {
+                a.wait = WaitMode::parse(&v).unwrap_or_else(|| usage(&format!("--wait {v}")))
+            }
+            "--spin-us" => a.spin = Duration::from_secs_f64(num(&v).max(0.0) * 1e-6),
+            "--cpu" => {
+                a.cpu = match v.as_str() {
+                    "none" => None,
+                    c => Some(num(c) as usize),
+                }
+            }
+            _ => usage(&format!("unknown argument {k}")),
+        }
+    }
+    if !matches!(a.role.as_str(), "send" | "recv") || !matches!(a.transport.as_str(), "iox" | "uds")
+    {
+        usage("--role and --transport are required");
+    }
+    if !(a.rate.is_finite() && a.rate > 0.0) {
+        usage("--rate must be > 0");
+    }
+    a
+}
+
+fn main() {
+    ipc::die_with_parent();
+    ipc::install_termination_handler();
+    let a = parse();
+    if let Some(c) = a.cpu {
+        if let Err(e) = ipc::pin_to_cpu(c) {
+            eprintln!("bench_peer: pin to CPU {c}: {e}");
+            std::process::exit(1);
+        }
+    }
+    let r = match (a.role.as_str(), a.transport.as_str()) {
+        ("send", "iox") => send_iox(&a),
+        ("recv", "iox") => recv_iox(&a),
+        ("send", _) => send_uds(&a),
+        _ => recv_uds(&a),
+    };
+    if let Err(e) = r {
+        eprintln!("bench_peer {} {}: {e:#}", a.role, a.transport);
+        std::process::exit(1);
+    }
+}
+
+/// Calls `send(seq, sent_ns)` once per period, `count` times, then the end marker.
+fn pace(a: &Args, mut send: impl FnMut(u64, u64) -> anyhow::Result<()>) -> anyhow::Result<()> {
+    let period = Duration::from_secs_f64(1.0 / a.rate);
+    let start = Instant::now();
+    for k in 0..a.count {
+        if ipc::termination_requested() {
+            break;
+        }
+        let due = start + period * k as u32;
+        let now = Instant::now();
+        if due > now {
+            std::thread::sleep(due - now);
+        }
+        send(k, ipc::now_ns())?;
+    }
+    // The receiver may have stopped at its count already: the markers may go nowhere.
+    for _ in 0..3 {
+        std::thread::sleep(Duration::from_millis(20));
+        let _ = send(END, ipc::now_ns());
+    }
+    Ok(())
+}
+
+fn send_iox(a: &Args) -> anyhow::Result<()> {
+    let node = RigNode::new(&a.domain, "bench-send")?.with_wait(a.wait, a.spin);
+    let p = node.publisher::<Estimate>(SERVICE)?;
+    pace(a, |k, now| {
+        let mut m = Estimate::default();
+        m.stamp.tick = k;
+        m.stamp.sent_ns = now;
+        p.send(m)?;
+        Ok(())
+    })
+}
+
+/// The receiver's record, written at the end.
+struct Record {
+    rows: Vec<(u64, u64, u64)>,
+    count: u64,
+}
+
+impl Record {
+    fn new(a: &Args) -> Self {
+        Self {
+            rows: Vec::with_capacity(a.count as usize + 8),
+            count: a.count,
+        }
+    }
+
+    /// Records one arrival; returns whether the end marker came.
+    fn got(&mut self, seq: u64, sent: u64, recv: u64) -> bool {
+        if seq == END {
+            return true;
+        }
+        self.rows.push((seq, sent, recv));
+        self.rows.len() as u64 >= self.count
+    }
+
+    fn write(&self, a: &Args) -> anyhow::Result<()> {
+        let mut f = std::io::BufWriter::new(std::fs::File::create(&a.out)?);
+        writeln!(f, "seq,sent_ns,recv_ns")?;
+        for (s, t, r) in &self.rows {
+            writeln!(f, "{s},{t},{r}")?;
+        }
+        f.flush()?;
+        Ok(())
+    }
+}
+
+fn ready(a: &Args) -> anyhow::Result<()> {
+    let mut p = a.out.clone().into_os_string();
+    p.push(".ready");
+    std::fs::write(p, b"ready\n")?;
+    Ok(())
+}
+
+/// How long the receiver waits for the sender at most: its whole run and some.
+fn give_up(a: &Args) -> Instant {
+    Instant::now() + Duration::from_secs_f64(a.count as f64 / a.rate + 20.0)
+}
+
+fn recv_iox(a: &Args) -> anyhow::Result<()> {
+    let node = RigNode::new(&a.domain, "bench-recv")?.with_wait(a.wait, a.spin);
+    let s = node.subscriber::<Estimate>(SERVICE)?;
+    let mut rec = Record::new(a);
+    ready(a)?;
+    let end = give_up(a);
+    'outer: while !ipc::termination_requested() && Instant::now() < end {
+        if !s.wait(Duration::from_millis(100))? {
+            continue;
+        }
+        while let Some(m) = s.try_recv()? {
+            let now = ipc::now_ns();
+            if rec.got(m.stamp.tick, m.stamp.sent_ns, now) {
+                break 'outer;
+            }
+        }
+    }
+    rec.write(a)
+}
+
+fn send_uds(a: &Args) -> anyhow::Result<()> {
+    let sock = UnixDatagram::unbound()?;
+    sock.connect(&a.socket)?;
+    let mut buf = [0u8; SIZE];
+    pace(a, |k, now| {
+        buf[..8].copy_from_slice(&k.to_le_bytes());
+        buf[8..16].copy_from_slice(&now.to_le_bytes());
+        sock.send(&buf)?;
+        Ok(())
+    })
+}
+
+extern "C" {
+    fn recv(fd: i32, buf: *mut u8, len: usize, flags: i32) -> isize;
+}
+const MSG_DONTWAIT: i32 = 0x40;
+
+/// A receive that does not block: the length, or None when nothing is there.
+fn try_recv(sock: &UnixDatagram, buf: &mut [u8]) -> std::io::Result<Option<usize>> {
+    // SAFETY: recv writes at most `buf.len()` bytes into the valid buffer it is given.
+    let n = unsafe { recv(sock.as_raw_fd(), buf.as_mut_ptr(), buf.len(), MSG_DONTWAIT) };
+    if n >= 0 {
+        return Ok(Some(n as usize));
+    }
+    let e = std::io::Error::last_os_error();
+    match e.kind() {
+        std::io::ErrorKind::WouldBlock | std::io::ErrorKind::Interrupted => Ok(None),
+        _ => Err(e),
+    }
+}
+
+fn recv_uds(a: &Args) -> anyhow::Result<()> {
+    let _ = std::fs::remove_file(&a.socket);
+    let sock = UnixDatagram::bind(&a.socket)?;
+    sock.set_read_timeout(Some(Duration::from_millis(100)))?;
+    let mut rec = Record::new(a);
+    ready(a)?;
+    let end = give_up(a);
+    let mut buf = [0u8; SIZE];
+    let r = (|| -> anyhow::Result<()> {
+        while !ipc::termination_requested() && Instant::now() < end {
+            let spin_until = match a.wait {
+                WaitMode::Event => None,
+                WaitMode::Spin => Some(Instant::now() + Duration::from_millis(100)),
+                WaitMode::Hybrid => Some(Instant::now() + a.spin),
+            };
+            let mut got = None;
+            if let Some(t) = spin_until {
+                while got.is_none() && Instant::now() < t && !ipc::termination_requested() {
+                    got = try_recv(&sock, &mut buf)?;
+                    std::hint::spin_loop();
+                }
+            }
+            if got.is_none() && a.wait != WaitMode::Spin {
+                got = match sock.recv(&mut buf) {
+                    Ok(n) => Some(n),
+                    Err(e)
+                        if matches!(
+                            e.kind(),
+                            std::io::ErrorKind::WouldBlock
+                                | std::io::ErrorKind::TimedOut
+                                | std::io::ErrorKind::Interrupted
+                        ) =>
+                    {
+                        None
+                    }
+                    Err(e) => return Err(e.into()),
+                };
+            }
+            let Some(n) = got else { continue };
+            let now = ipc::now_ns();
+            if n < 16 {
+                continue;
+            }
+            let seq = u64::from_le_bytes(buf[..8].try_into().unwrap());
+            let sent = u64::from_le_bytes(buf[8..16].try_into().unwrap());
+            if rec.got(seq, sent, now) {
+                break;
+            }
+        }
+        Ok(())
+    })();
+    let _ = std::fs::remove_file(&a.socket);
+    r?;
+    rec.write(a)
+}

@@ -1,0 +1,111 @@
+//! `float bench` end to end: the real process set in realtime with its timing records,
+//! the baselines, the stall detector and the lockstep run, in an iceoryx2 domain of its
+//! own. Only that it completes and writes its files is checked: no timing is asserted.
+
+use std::path::Path;
+
+use float_tests::{float, repo};
+
+#[test]
+fn float_bench_completes_and_writes_its_files() {
+    let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join("bench");
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    let domain = format!("fb{}", std::process::id());
+    let rig = dir.join("rig.toml");
+    std::fs::write(
+        &rig,
+        format!(
+            "scenario = {:?}\ndomain = {domain:?}\n[psd]\ncalibration = {:?}\n",
+            repo().join("config/l_assembly.toml").display().to_string(),
+            repo()
+                .join("config/psd_calibration.toml")
+                .display()
+                .to_string()
+        ),
+    )
+    .unwrap();
+    let out_dir = dir.join("out");
+    let out = float(&[
+        "bench",
+        rig.to_str().unwrap(),
+        "--duration",
+        "2",
+        "--out",
+        out_dir.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    println!("{stdout}");
+    assert!(
+        out.status.success(),
+        "float bench failed: {}\n{stdout}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for f in [
+        "summary.csv",
+        "samples.csv",
+        "ticks.csv",
+        "detector.csv",
+        "stalls.csv",
+        "bench.toml",
+        "report.txt",
+        "latency_cdf.svg",
+        "latency_cdf.png",
+        "base_iox_unpinned.csv",
+        "base_uds_unpinned.csv",
+        "rig/summary.toml",
+        "lockstep/summary.toml",
+    ] {
+        let p = out_dir.join(f);
+        let len = std::fs::metadata(&p)
+            .unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+            .len();
+        assert!(len > 0, "{} is empty", p.display());
+    }
+    for p in ["plant", "psd", "estimator", "supervisor", "actuator"] {
+        let f = out_dir.join(format!("rig/timing_{p}.bin"));
+        assert!(std::fs::metadata(&f).unwrap().len() > 8, "{}", f.display());
+    }
+    let bench: toml::Table = std::fs::read_to_string(out_dir.join("bench.toml"))
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(bench["cycles"].as_integer().unwrap() > 0);
+    assert!(bench["lockstep_real_time_factor"].as_float().unwrap() > 0.0);
+    let samples = std::fs::read_to_string(out_dir.join("samples.csv")).unwrap();
+    for s in [
+        "e2e",
+        "hop1",
+        "hop5",
+        "compute_plant",
+        "base_iox_unpinned",
+        "base_uds_unpinned",
+    ] {
+        assert!(
+            samples.lines().any(|l| l.starts_with(&format!("{s},"))),
+            "no {s} samples"
+        );
+    }
+    assert!(stdout.contains("p99.9") && stdout.contains("real-time factor"));
+
+    // Nothing is left behind: no shared memory of the domain (but iceoryx2's small global
+    // management file, kept by design), no process started from the bench's rig files.
+    let left: Vec<String> = std::fs::read_dir("/dev/shm")
+        .map(|d| {
+            d.flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| n.starts_with(&domain) && !n.ends_with(".global_mgmt"))
+                .collect()
+        })
+        .unwrap_or_default();
+    assert!(left.is_empty(), "shared memory left behind: {left:?}");
+    let folder = out_dir.to_string_lossy().into_owned();
+    let alive: Vec<String> = std::fs::read_dir("/proc")
+        .unwrap()
+        .flatten()
+        .filter_map(|e| std::fs::read(e.path().join("cmdline")).ok())
+        .map(|c| String::from_utf8_lossy(&c).replace('\0', " "))
+        .filter(|c| c.contains(&folder))
+        .collect();
+    assert!(alive.is_empty(), "processes left behind: {alive:?}");
+}
