@@ -369,6 +369,7 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
     drop(watch);
     drop(node);
     let _ = ipc::clean_dead_nodes(&rig.domain);
+    remove_domain_management(&rig.domain);
     let outcome = result?;
     let summary =
         crate::summary::write(&dir, &sc, &rig, &outcome, wall, &exits, &restarts, &healths)?;
@@ -389,4 +390,27 @@ pub fn write_text(path: &Path, text: &str) -> std::io::Result<()> {
     let mut f = std::fs::File::create(path)?;
     f.write_all(text.as_bytes())?;
     f.sync_all()
+}
+
+/// Once no node of the domain is left, removes the small global management segment that
+/// iceoryx2 keeps per domain, so runs in many domains (tests) do not pile them up.
+fn remove_domain_management(domain: &str) {
+    if !ipc::alive_nodes(domain).is_ok_and(|v| v.is_empty()) {
+        return;
+    }
+    if let Ok(dir) = std::fs::read_dir("/dev/shm") {
+        for e in dir.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            // `<domain><40 hex digits of the config hash>_..global_mgmt`: not another domain
+            // that merely starts with this one's name.
+            let ours = name.strip_prefix(domain).is_some_and(|rest| {
+                rest.len() > 40
+                    && rest.as_bytes()[..40].iter().all(u8::is_ascii_hexdigit)
+                    && !rest.as_bytes()[40].is_ascii_hexdigit()
+            });
+            if ours && name.ends_with(".global_mgmt") {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
 }
