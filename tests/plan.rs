@@ -256,6 +256,20 @@ fn each_pdk_and_pdr_reaches_the_strategy_rates() {
     assert!((as_.vx - 0.003).abs() < 1e-6 && (as_.vy + 0.002).abs() < 1e-6);
 }
 
+/// A closed loop in joint space: arm A's first two joints around a rectangle, from and
+/// back to the default initial posture, in four legs of 3 s.
+const CLOSED_LOOP: &str = r#"
+[[step]]
+do = "S"
+duration = 3.0
+via_deg = [
+  [80.0, -100.0, 50.0, -50.0, 100.0, -50.0],
+  [80.0, -60.0, 50.0, -50.0, 100.0, -50.0],
+  [50.0, -60.0, 50.0, -50.0, 100.0, -50.0],
+  [50.0, -100.0, 50.0, -50.0, 100.0, -50.0],
+]
+"#;
+
 /// The default scenario with its steps (and optionally other text) replaced.
 fn variant(steps: &str, edits: &[(&str, &str)]) -> String {
     let base = std::fs::read_to_string(repo().join("config/l_assembly.toml")).unwrap();
@@ -271,17 +285,7 @@ fn variant(steps: &str, edits: &[(&str, &str)]) -> String {
 #[test]
 fn a_closed_loop_in_joint_space_turns_the_base_while_the_com_only_drifts() {
     let tmp = Scratch::new("closed-loop");
-    let steps = r#"
-[[step]]
-do = "S"
-duration = 3.0
-via_deg = [
-  [80.0, -100.0, 50.0, -50.0, 100.0, -50.0],
-  [80.0, -60.0, 50.0, -50.0, 100.0, -50.0],
-  [50.0, -60.0, 50.0, -50.0, 100.0, -50.0],
-  [50.0, -100.0, 50.0, -50.0, 100.0, -50.0],
-]
-"#;
+    let steps = CLOSED_LOOP;
     // Start drifting and turning, so the law holds for any initial momentum.
     let text = variant(
         steps,
@@ -339,17 +343,7 @@ via_deg = [
 fn a_closed_loop_from_rest_leaves_a_net_base_rotation() {
     // From rest the drift is zero, so any net rotation is the non-holonomic effect alone.
     let tmp = Scratch::new("closed-loop-rest");
-    let steps = r#"
-[[step]]
-do = "S"
-duration = 3.0
-via_deg = [
-  [80.0, -100.0, 50.0, -50.0, 100.0, -50.0],
-  [80.0, -60.0, 50.0, -50.0, 100.0, -50.0],
-  [50.0, -60.0, 50.0, -50.0, 100.0, -50.0],
-  [50.0, -100.0, 50.0, -50.0, 100.0, -50.0],
-]
-"#;
+    let steps = CLOSED_LOOP;
     let sc = tmp.join("loop.toml");
     std::fs::write(&sc, variant(steps, &[])).unwrap();
     let out_dir = tmp.join("out");

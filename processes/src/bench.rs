@@ -1010,16 +1010,10 @@ type TableRow<'a> = (String, &'a Series, Option<(u64, u64)>);
 /// Runs the bench; returns the folder it wrote.
 pub fn run(pr: &Prepared) -> Result<PathBuf> {
     let o = &pr.opts;
-    let dir = match &o.out {
-        Some(d) => d.clone(),
-        None => {
-            let t = std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .unwrap_or_default()
-                .as_secs();
-            PathBuf::from("runs").join(format!("bench-{t}"))
-        }
-    };
+    let dir = o
+        .out
+        .clone()
+        .unwrap_or_else(|| crate::up::default_run_dir("bench"));
     if dir.exists() {
         // Replace an earlier bench's folder, nothing else.
         let empty = std::fs::read_dir(&dir).is_ok_and(|mut d| d.next().is_none());

@@ -196,16 +196,10 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
     if !ours.is_empty() {
         bail!("domain {:?} is in use by live nodes {ours:?}: another rig is running (use another domain)", rig.domain);
     }
-    let dir = match &opts.out {
-        Some(d) => d.clone(),
-        None => {
-            let t = std::time::SystemTime::now()
-                .duration_since(std::time::UNIX_EPOCH)
-                .unwrap_or_default()
-                .as_secs();
-            PathBuf::from("runs").join(format!("{}-{t}", sc.name))
-        }
-    };
+    let dir = opts
+        .out
+        .clone()
+        .unwrap_or_else(|| default_run_dir(&sc.name));
     std::fs::create_dir_all(&dir).with_context(|| dir.display().to_string())?;
     let dir = std::fs::canonicalize(&dir)?;
     let say = |s: &str| {
@@ -413,4 +407,13 @@ fn remove_domain_management(domain: &str) {
             }
         }
     }
+}
+
+/// The default run folder: `runs/<name>-<unix time>`.
+pub fn default_run_dir(name: &str) -> PathBuf {
+    let t = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap_or_default()
+        .as_secs();
+    PathBuf::from("runs").join(format!("{name}-{t}"))
 }
