@@ -256,6 +256,28 @@ fn each_pdk_and_pdr_reaches_the_strategy_rates() {
     assert!((as_.vx - 0.003).abs() < 1e-6 && (as_.vy + 0.002).abs() < 1e-6);
 }
 
+/// Writes `text` as `file` in `tmp` and runs `float plan` on it into `tmp/out`, with
+/// `extra` arguments; returns the output folder and the process output.
+fn plan_text(
+    tmp: &Scratch,
+    file: &str,
+    text: &str,
+    extra: &[&str],
+) -> (PathBuf, std::process::Output) {
+    let sc = tmp.join(file);
+    std::fs::write(&sc, text).unwrap();
+    let out_dir = tmp.join("out");
+    let mut args = vec![
+        "plan",
+        sc.to_str().unwrap(),
+        "--out",
+        out_dir.to_str().unwrap(),
+    ];
+    args.extend_from_slice(extra);
+    let out = float(&args);
+    (out_dir, out)
+}
+
 /// A closed loop in joint space: arm A's first two joints around a rectangle, from and
 /// back to the default initial posture, in four legs of 3 s.
 const CLOSED_LOOP: &str = r#"
@@ -294,17 +316,7 @@ fn a_closed_loop_in_joint_space_turns_the_base_while_the_com_only_drifts() {
             "rates = [0.01, 0.005, 0.5]",
         )],
     );
-    let sc = tmp.join("loop.toml");
-    std::fs::write(&sc, text).unwrap();
-    let out_dir = tmp.join("out");
-    let out = float(&[
-        "plan",
-        sc.to_str().unwrap(),
-        "--out",
-        out_dir.to_str().unwrap(),
-        "--dt",
-        "0.01",
-    ]);
+    let (out_dir, out) = plan_text(&tmp, "loop.toml", &text, &["--dt", "0.01"]);
     assert!(
         out.status.success(),
         "{}",
@@ -344,15 +356,7 @@ fn a_closed_loop_from_rest_leaves_a_net_base_rotation() {
     // From rest the drift is zero, so any net rotation is the non-holonomic effect alone.
     let tmp = Scratch::new("closed-loop-rest");
     let steps = CLOSED_LOOP;
-    let sc = tmp.join("loop.toml");
-    std::fs::write(&sc, variant(steps, &[])).unwrap();
-    let out_dir = tmp.join("out");
-    let out = float(&[
-        "plan",
-        sc.to_str().unwrap(),
-        "--out",
-        out_dir.to_str().unwrap(),
-    ]);
+    let (out_dir, out) = plan_text(&tmp, "loop.toml", &variant(steps, &[]), &[]);
     assert!(
         out.status.success(),
         "{}",
@@ -377,15 +381,7 @@ fn a_closed_loop_from_rest_leaves_a_net_base_rotation() {
 /// and no output folder.
 fn expect_bad(name: &str, text: &str, needles: &[&str]) {
     let tmp = Scratch::new(name);
-    let sc = tmp.join("bad.toml");
-    std::fs::write(&sc, text).unwrap();
-    let out_dir = tmp.join("out");
-    let out = float(&[
-        "plan",
-        sc.to_str().unwrap(),
-        "--out",
-        out_dir.to_str().unwrap(),
-    ]);
+    let (out_dir, out) = plan_text(&tmp, "bad.toml", &text, &[]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{name}: {err}");
     assert!(
@@ -499,15 +495,7 @@ fn an_infeasible_cubic_is_refused_or_stretched_as_the_scenario_says() {
         &["step 1 (PDK)", "exceeds what the nozzles give", "lengthen"],
     );
     let tmp = Scratch::new("stretch");
-    let sc = tmp.join("s.toml");
-    std::fs::write(&sc, &short).unwrap();
-    let out_dir = tmp.join("out");
-    let out = float(&[
-        "plan",
-        sc.to_str().unwrap(),
-        "--out",
-        out_dir.to_str().unwrap(),
-    ]);
+    let (out_dir, out) = plan_text(&tmp, "s.toml", &short, &[]);
     let so = String::from_utf8_lossy(&out.stdout);
     assert!(
         out.status.success(),
