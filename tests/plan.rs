@@ -381,7 +381,7 @@ fn a_closed_loop_from_rest_leaves_a_net_base_rotation() {
 /// and no output folder.
 fn expect_bad(name: &str, text: &str, needles: &[&str]) {
     let tmp = Scratch::new(name);
-    let (out_dir, out) = plan_text(&tmp, "bad.toml", &text, &[]);
+    let (out_dir, out) = plan_text(&tmp, "bad.toml", text, &[]);
     let err = String::from_utf8_lossy(&out.stderr);
     assert_eq!(out.status.code(), Some(2), "{name}: {err}");
     assert!(
