@@ -220,19 +220,20 @@ fn estimates_track_the_ground_truth() {
         .into_iter()
         .map(|g| ((g[0].1.t * 1e6).round() as u64, g))
         .collect();
-    // Settling after each docking (the rates jump) is excluded: 1 s after a capture.
+    // Settling after each event (the rates jump) is excluded: 1.5 s (150 ticks) from the
+    // tick of the event on (by tick: the times of an event and a tick differ by rounding).
     let ev = std::fs::read_to_string(dir.join("plant_events.csv")).unwrap();
     let jumps: Vec<f64> = ev
         .lines()
         .skip(1)
-        .filter_map(|l| l.split(',').next()?.parse().ok())
+        .filter_map(|l| l.split(',').nth(1)?.parse().ok())
         .collect();
     let mut worst = [[0.0f64; 6]; 3];
     let mut sq = [[0.0f64; 6]; 3];
     let mut n = 0.0;
     for r in &est {
-        let t = r[0];
-        if t < 1.0 || jumps.iter().any(|j| t >= *j && t < j + 1.5) {
+        let (t, tick) = (r[0], r[1]);
+        if t < 1.0 || jumps.iter().any(|j| tick >= *j && tick < j + 150.0) {
             continue;
         }
         let Some(g) = truth.get(&((t * 1e6).round() as u64)) else {

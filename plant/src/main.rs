@@ -9,9 +9,13 @@
 //! Clocks: in `lockstep` it advances tick k+1 only when the actuation for tick k has
 //! arrived (or `lockstep_timeout_ms` passed: then valves closed, joints held, counted); in
 //! `realtime` it ticks on the monotonic clock at the control rate and applies the newest
-//! actuation. It records, in the run folder: the ground truth (`bodies.csv`,
-//! `systems.csv`, `thrust.csv` per tick), the boundary log (`boundary.bin`) and its
-//! events (`plant_events.csv`); files are flushed on every exit path.
+//! actuation, at most `plant.command_timeout_periods - 1` ticks old: with none, the
+//! driver's own dead-man closes every valve and holds the joints. It records, in the run
+//! folder: the ground truth (`bodies.csv`, `systems.csv`, `thrust.csv` per tick), what
+//! the hardware applied (`actuation.csv`: the command's tick, whether it was fresh and
+//! safe, the valve-seconds open, the joints held), the boundary log (`boundary.bin`) and
+//! its events (`plant_events.csv`). Every record is flushed at the end of each tick, so a
+//! kill -9 loses nothing but the tick in progress.
 
 use std::io::{BufWriter, Write};
 use std::time::{Duration, Instant};
@@ -42,6 +46,7 @@ struct Recorder {
     bodies: BufWriter<std::fs::File>,
     systems: BufWriter<std::fs::File>,
     thrust: BufWriter<std::fs::File>,
+    actuation: BufWriter<std::fs::File>,
     log: LogWriter<BufWriter<std::fs::File>>,
     names: Vec<String>,
 }
@@ -61,11 +66,20 @@ impl Recorder {
         let mut thrust = f("thrust.csv")?;
         // Average thrust force of each quad-thruster in F over the tick starting at t (N).
         writeln!(thrust, "t,f1x,f1y,f2x,f2y")?;
+        let mut actuation = f("actuation.csv")?;
+        // Per tick: the valve/servo command applied (its tick; fresh = of this tick or,
+        // in realtime, recent enough; safe = the dead-man's closed valves and held joints),
+        // the valve-seconds open over the tick (sum of 8 nozzles), the joints held.
+        writeln!(
+            actuation,
+            "tick,t,cmd_tick,fresh,safe,valves_open_s,joints_held"
+        )?;
         let log = LogWriter::new(f("boundary.bin")?)?;
         Ok(Self {
             bodies,
             systems,
             thrust,
+            actuation,
             log,
             names,
         })
@@ -100,6 +114,7 @@ impl Recorder {
         self.bodies.flush()?;
         self.systems.flush()?;
         self.thrust.flush()?;
+        self.actuation.flush()?;
         self.log.flush()
     }
 }
@@ -262,17 +277,26 @@ fn tick_loop(
             valves_sub.wait(left.min(Duration::from_millis(50)))?;
         }
         let wait1 = ipc::now_ns();
-        if !(got_v && got_s) {
+        let fresh = got_v && got_s;
+        if !fresh {
             health.health.stale += 1;
-            if rig.clock == Clock::Lockstep {
-                // No actuation: the safe state of the hardware.
-                valves = ValveCommand {
-                    stamp: valves.stamp,
-                    safe: 1,
-                    ..ValveCommand::default()
-                };
-                servos.hold = 1;
+        }
+        // The driver's dead-man: in lockstep a missing actuation, in realtime one older
+        // than the timeout, closes every valve and holds the joints.
+        let age = tick.saturating_sub(valves.stamp.tick.min(servos.stamp.tick));
+        let dead = match rig.clock {
+            Clock::Lockstep => !fresh,
+            Clock::Realtime => {
+                !fresh && (age >= u64::from(rig.plant.command_timeout_periods) || tick == 0)
             }
+        };
+        if dead {
+            valves = ValveCommand {
+                stamp: valves.stamp,
+                safe: 1,
+                ..ValveCommand::default()
+            };
+            servos.hold = 1;
         }
         if let Some(r) = rec.as_deref_mut() {
             r.log.write(&Record::Servos(servos))?;
@@ -289,6 +313,17 @@ fn tick_loop(
                 "{t_tick},{},{},{},{}",
                 th[0][0], th[0][1], th[1][0], th[1][1]
             )?;
+            writeln!(
+                r.actuation,
+                "{tick},{t_tick},{},{},{},{},{}",
+                valves.stamp.tick,
+                u8::from(fresh),
+                valves.safe,
+                sim.valves_open_s(),
+                u8::from(sim.joints_held())
+            )?;
+            // Complete up to this tick whatever happens next (kill -9 included).
+            r.flush()?;
         }
         // The scenario has ended (the supervisor's status of this tick came before its
         // command): stop ticking, so the record ends at the same tick in every run.

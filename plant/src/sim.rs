@@ -107,7 +107,7 @@
 use float_shared::geom::{cross, rotate, wrap_angle, Pose, Twist};
 use float_shared::kinematics::{body_frames, link_frames, RobotInertia, NB, NJ};
 use float_shared::model::{ArmId, MassProps, Model, TableId};
-use float_shared::rig::{PlantConfig, RigConfig};
+use float_shared::rig::{FaultKind, PlantConfig, RigConfig};
 use float_shared::scenario::Scenario;
 use float_shared::wire::{
     event_kind, EncoderFrame, PsdFrame, ServoCommand, Stamp, Truth, TruthBody, ValveCommand,
@@ -444,7 +444,10 @@ pub struct PlantSim {
     n_int_min: usize,
     n_int_stale: bool,
     thrust: [[f64; 2]; 2],
+    /// Valve-seconds open over the last tick (sum over the nozzles).
+    open_s: f64,
     accel_tilt: DVec2,
+    faults: Vec<float_shared::rig::Fault>,
     psd: PsdSensor,
     rng: NoiseRng,
     events: Vec<PlantEvent>,
@@ -593,6 +596,8 @@ impl PlantSim {
             n_int_min: 1,
             n_int_stale: true,
             thrust: [[0.0; 2]; 2],
+            open_s: 0.0,
+            faults: rig.faults.clone(),
             accel_tilt: GRAVITY * DVec2::new(ty.to_radians().sin(), -tx.to_radians().sin()),
             psd,
             rng: NoiseRng::new(rig.seed),
@@ -688,6 +693,11 @@ impl PlantSim {
             let f = i / period;
             *out = [f.x, f.y];
         }
+        self.open_s = self
+            .valves
+            .iter()
+            .map(|v| v.open_time(t0, t0 + period))
+            .sum();
         self.tick += 1;
         Ok(())
     }
@@ -1409,10 +1419,37 @@ impl PlantSim {
     /// The PSD frame of the current state: the optics of `rig.plant.psd` and Gaussian
     /// electrode noise from the seeded generator (four draws per seen bulb).
     /// `stamp.tick` is the tick, `stamp.tick_ns` the simulated time in ns, `sent_ns` 0.
+    ///
+    /// The rig's `[[fault]]`s act here: a `psd_outlier` displaces its bulbs before the
+    /// optics, a `psd_dropout` leaves them unseen (and draws no noise for them).
     pub fn psd_frame(&mut self) -> PsdFrame {
-        let bulbs = self.bulb_positions();
+        let mut bulbs = self.bulb_positions();
         let stamp = self.stamp();
+        let t = self.time();
+        for f in &self.faults {
+            for (i, b) in bulbs.iter_mut().enumerate() {
+                if f.acts(t, i) {
+                    match f.kind {
+                        FaultKind::PsdDropout => *b = None,
+                        FaultKind::PsdOutlier => {
+                            *b = b.map(|p| p + DVec2::new(f.offset_m[0], f.offset_m[1]))
+                        }
+                    }
+                }
+            }
+        }
         self.psd.frame(&bulbs, &mut self.rng, stamp)
+    }
+
+    /// Valve-seconds open over the last tick, summed over the eight nozzles (0: every
+    /// valve was closed for the whole tick).
+    pub fn valves_open_s(&self) -> f64 {
+        self.open_s
+    }
+
+    /// Whether the servos hold the joints (the safe state of the motion board).
+    pub fn joints_held(&self) -> bool {
+        self.servo.holding
     }
 
     /// Encoder counts (`round(q * encoder_counts / 2 pi)`), prismatic positions (1 only

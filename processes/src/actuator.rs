@@ -573,6 +573,15 @@ impl Actuator {
     /// knows. See the module documentation for what is applied, rejected or ignored.
     pub fn on_command(&mut self, cmd: &SupervisorCommand, now_tick: u64) -> Verdict {
         let tick = cmd.stamp.tick;
+        if cmd.end == 1 {
+            // The end of the stream (the supervisor stops): a request to hold, honoured
+            // whatever its stamp; the next cycle is safe.
+            let last = self.cmd.map_or(tick, |(t, _)| t.max(tick));
+            self.cmd = Some((last, false));
+            self.streak = 0;
+            self.since_applied = 0;
+            return Verdict::Applied;
+        }
         let verdict = self.judge(cmd, now_tick);
         match verdict {
             Verdict::Applied => {}
@@ -716,22 +725,7 @@ impl Actuator {
             tick_ns: tick.tick_ns,
             sent_ns: 0,
         };
-        let mut valves = ValveCommand {
-            stamp,
-            on_ns: [0; NOZZLES],
-            period_ns: self.period_ns,
-            safe: 1,
-            _pad: [0; 3],
-        };
-        let mut servo = ServoCommand {
-            stamp,
-            q_set: self.q_set,
-            qd_ff: [0.0; JOINTS],
-            hold: 1,
-            prismatic: self.prismatic,
-            gripper: self.gripper,
-            _pad: [0; 3],
-        };
+        let (mut valves, mut servo) = self.safe_output(stamp);
         if self.state == State::Running {
             self.modulate(&mut valves.on_ns);
             self.compensate(&mut valves.on_ns);
@@ -741,6 +735,33 @@ impl Actuator {
         }
         self.last_out = (valves, servo);
         (valves, servo)
+    }
+
+    /// The safe outputs for `stamp`: every valve closed, the joints held where they are
+    /// commanded, the prismatic joints and grippers as they are.
+    pub fn safe_output(&self, stamp: Stamp) -> (ValveCommand, ServoCommand) {
+        let valves = ValveCommand {
+            stamp,
+            on_ns: [0; NOZZLES],
+            period_ns: self.period_ns,
+            safe: 1,
+            _pad: [0; 3],
+        };
+        let servo = ServoCommand {
+            stamp,
+            q_set: self.q_set,
+            qd_ff: [0.0; JOINTS],
+            hold: 1,
+            prismatic: self.prismatic,
+            gripper: self.gripper,
+            _pad: [0; 3],
+        };
+        (valves, servo)
+    }
+
+    /// The hardware tick of the last cycle run, if any.
+    pub fn last_cycle(&self) -> Option<Stamp> {
+        self.last_cycle
     }
 
     /// Why the latest command cannot drive this cycle, if it cannot.

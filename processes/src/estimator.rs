@@ -341,6 +341,8 @@ pub struct Estimator {
     fixed_once: [bool; 3],
     counters: EstimatorCounters,
     last: Estimate,
+    /// Restarted: the membership is not known until the supervisor's arrives.
+    await_members: bool,
 }
 
 /// Bulb indices of each unit.
@@ -518,6 +520,7 @@ impl Estimator {
             fixed_once: [false; 3],
             counters: EstimatorCounters::default(),
             last: Estimate::default(),
+            await_members: false,
         };
         e.last = e.estimate_now(0);
         e
@@ -546,6 +549,40 @@ impl Estimator {
             self.members.holders = holders;
             self.members.dock = dock;
         }
+    }
+
+    /// A restart mid-run: the scenario's initial state says nothing any more. Until the
+    /// supervisor's membership arrives ([`Estimator::take_membership`]) every estimate
+    /// is invalid (the supervisor holds); then each unit is fixed from its bulbs with its
+    /// rates unknown (at rest, `initial_rate_sigma`), so the supervisor holds until they
+    /// have converged.
+    pub fn cold_start(&mut self) {
+        self.await_members = true;
+        self.fixed_once = [true; 3];
+        self.initial_rates = [[0.0; 3]; 3];
+    }
+
+    /// Whether the estimator waits for the supervisor's membership (after
+    /// [`Estimator::cold_start`]).
+    pub fn awaits_membership(&self) -> bool {
+        self.await_members
+    }
+
+    /// Takes the supervisor's membership if the estimator waits for it; the events
+    /// announced up to its `event_seq` count as applied. Returns whether it was taken; an
+    /// inconsistent membership is an error (and is not taken).
+    pub fn take_membership(&mut self, m: &float_shared::wire::Membership) -> Result<bool, String> {
+        if !self.await_members {
+            return Ok(false);
+        }
+        let (holders, dock) = m.to_world(&self.model)?;
+        self.members.holders = holders;
+        self.members.dock = dock;
+        self.last_seq = m.event_seq;
+        self.pair = None;
+        self.free = [None, None, None];
+        self.await_members = false;
+        Ok(true)
     }
 
     /// The estimate as a [`World`] (base and table poses and twists, joint angles and
@@ -1633,6 +1670,15 @@ impl Estimator {
     /// Advances the estimate to the frame's time and fuses its bulbs.
     pub fn update(&mut self, bulbs: &Bulbs) -> Estimate {
         let t = bulbs.stamp.tick_ns;
+        if self.await_members {
+            // Nothing is estimated without the membership: invalid, the supervisor holds.
+            self.counters.updates += 1;
+            self.stamp = bulbs.stamp;
+            let mut e = self.estimate_now(t);
+            e.valid = 0;
+            self.last = e;
+            return e;
+        }
         if let Some(t0) = self.t_ns {
             if t <= t0 {
                 self.counters.out_of_order += 1;

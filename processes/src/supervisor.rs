@@ -108,6 +108,8 @@ pub struct Supervisor {
     log: Vec<LogLine>,
     progress: f64,
     holding: bool,
+    /// When the current hold began.
+    hold_since: Option<f64>,
     /// The last tracking error of `X_RS` (plan minus estimate), for studies.
     pub tracking_error: [f64; 3],
     /// Integral of the tracking error (m s, rad s), reset at each step.
@@ -162,6 +164,7 @@ impl Supervisor {
             log: Vec::new(),
             progress: 0.0,
             holding: false,
+            hold_since: None,
             tracking_error: [0.0; 3],
             integral: [0.0; 3],
             last_track: None,
@@ -194,6 +197,32 @@ impl Supervisor {
     /// The current status.
     pub fn status(&self) -> SupervisorStatus {
         self.status
+    }
+
+    /// The membership as announced so far (where each workpiece is, the docking), on the
+    /// wire: what a restarted estimator starts from.
+    pub fn membership(&self) -> Option<float_shared::wire::Membership> {
+        let mut m =
+            float_shared::wire::Membership::from_world(&self.members.holders, self.members.dock)?;
+        m.stamp = self.status.stamp;
+        m.event_seq = self.status.event_seq;
+        Some(m)
+    }
+
+    /// The command that ends the stream (the process stops): hold, no thrust, the
+    /// prismatic and gripper states kept; the actuator goes safe at once.
+    pub fn final_command(&self) -> SupervisorCommand {
+        SupervisorCommand {
+            stamp: self.status.stamp,
+            nozzle_n: [0.0; 8],
+            q_set: self.q_set,
+            qd_ff: [0.0; NJ],
+            active: 0,
+            prismatic: self.prismatic,
+            gripper: self.gripper,
+            end: 1,
+            _pad: [0; 2],
+        }
     }
 
     fn steps(&self) -> &[Step] {
@@ -298,11 +327,18 @@ impl Supervisor {
         let sigma = (0..3)
             .map(|i| est.var[i][0].max(est.var[i][1]).sqrt())
             .fold(0.0, f64::max);
-        let uncertain = !sigma.is_finite() || sigma > self.cfg.max_sigma;
+        let rate_sigma = (0..3)
+            .map(|i| est.var[i][3].max(est.var[i][4]).sqrt())
+            .fold(0.0, f64::max);
+        let uncertain = !sigma.is_finite()
+            || sigma > self.cfg.max_sigma
+            || !rate_sigma.is_finite()
+            || rate_sigma > self.cfg.max_rate_sigma;
         let was_holding = self.holding;
         self.holding = (stale || uncertain) && !self.finished();
         if self.holding != was_holding {
             let why = if self.holding {
+                self.hold_since = Some(t);
                 format!(
                     "hold: estimate {}",
                     if stale {
@@ -312,7 +348,9 @@ impl Supervisor {
                     }
                 )
             } else {
-                "resume".to_string()
+                let held = self.hold_since.take().map_or(0.0, |t0| t - t0);
+                self.resume(t, est, held);
+                format!("resume after {held:.2} s")
             };
             self.note(t, est, why);
         }
@@ -334,7 +372,74 @@ impl Supervisor {
             active: u8::from(!self.holding && !matches!(self.phase, Phase::Failed(_))),
             prismatic: self.prismatic,
             gripper: self.gripper,
-            _pad: [0; 3],
+            end: 0,
+            _pad: [0; 2],
+        }
+    }
+
+    /// Picks the step up again after a hold of `held` seconds: every deadline of the
+    /// phase moves on by the hold (the joints were held, nothing of the step was done);
+    /// a propulsion is re-planned from the estimate for the time it had left, since the
+    /// robot coasted while its thrusters were off.
+    fn resume(&mut self, t: f64, est: &Estimate, held: f64) {
+        if held <= 0.0 {
+            return;
+        }
+        if let Some(p) = self.plan.as_mut() {
+            for s in p.segments.iter_mut() {
+                s.t0 += held;
+                s.t1 += held;
+            }
+        }
+        match &mut self.phase {
+            Phase::SelfMotion { t0, t1, .. } => {
+                *t0 += held;
+                *t1 += held;
+            }
+            Phase::Join { until, .. }
+            | Phase::Dwell { until, .. }
+            | Phase::Grip { until, .. }
+            | Phase::Wait { until } => *until += held,
+            Phase::AwaitLatch { deadline, .. } | Phase::Lift { deadline, .. } => *deadline += held,
+            Phase::Propel {
+                t1, next_replan, ..
+            } => {
+                *t1 += held;
+                *next_replan = t;
+            }
+            Phase::Start | Phase::Done | Phase::Failed(_) => {}
+        }
+        if let Phase::Propel { t1, dock, .. } = self.phase.clone() {
+            if t1 - t > 1.0 {
+                self.replan_propulsion(t, est, t1, dock);
+            }
+        }
+    }
+
+    /// Re-plans the rest of the propulsion (to end at `t1`) from the estimate; keeps the
+    /// plan when that fails.
+    fn replan_propulsion(&mut self, t: f64, est: &Estimate, t1: f64, dock: Option<DockPlan>) {
+        let mut step = self.steps()[self.step].clone();
+        match &mut step {
+            Step::PDK { duration, .. } | Step::PDR { duration, .. } | Step::P { duration, .. } => {
+                *duration = t1 - t
+            }
+            _ => {}
+        }
+        match self.plan_step(est, t, &step) {
+            Ok(p) => {
+                if let Some(d) = &dock {
+                    let mut d = d.clone();
+                    d.after = p.end.clone();
+                    self.phase = Phase::Propel {
+                        t1,
+                        next_replan: t + 1.0,
+                        dock: Some(d),
+                    };
+                }
+                self.plan = Some(p);
+            }
+            Err(e) => self.note(t, est, format!("re-plan failed, keeping the plan: {e}")),
         }
     }
 
@@ -641,28 +746,7 @@ impl Supervisor {
         // Re-plan the rest of the propulsion from the estimate while there is time.
         let mut next = next_replan;
         if t >= next_replan && t1 - t > 4.0 {
-            let mut step = self.steps()[self.step].clone();
-            match &mut step {
-                Step::PDK { duration, .. }
-                | Step::PDR { duration, .. }
-                | Step::P { duration, .. } => *duration = t1 - t,
-                _ => {}
-            }
-            match self.plan_step(est, t, &step) {
-                Ok(p) => {
-                    if let Some(d) = &dock {
-                        let mut d = d.clone();
-                        d.after = p.end.clone();
-                        self.phase = Phase::Propel {
-                            t1,
-                            next_replan: t + 1.0,
-                            dock: Some(d),
-                        };
-                    }
-                    self.plan = Some(p);
-                }
-                Err(e) => self.note(t, est, format!("re-plan failed, keeping the plan: {e}")),
-            }
+            self.replan_propulsion(t, est, t1, dock.clone());
             next = t + 1.0;
         }
         if let Phase::Propel { next_replan, .. } = &mut self.phase {

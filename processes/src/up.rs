@@ -4,9 +4,13 @@
 //! Order of start: the consumers first (actuator, supervisor, estimator, PSD
 //! acquisition), each until it reports ready on its health, then the hardware boundary
 //! (plant or replay), so no sample is published before its subscribers exist. Order of
-//! stop: the boundary and the sensing side first, then the supervisor, the actuator last
-//! (its watchdog has closed every valve by then). Every child gets SIGTERM when `float up`
-//! dies (PR_SET_PDEATHSIG), so none outlives it.
+//! stop: the supervisor first (its last command ends the stream: the actuator holds safe
+//! at once, and `float up` waits until it reports safe while the hardware still ticks),
+//! then the estimator and the PSD acquisition, then the actuator (its last output: valves
+//! closed, joints held), the hardware boundary last, as the testbed's hardware stays on
+//! while the software stops. A dead child is noticed within 20 ms and named with how it
+//! died; its policy restarts it (with `--restarted 1`) or stops the run in that order.
+//! Every child gets SIGTERM when `float up` dies (PR_SET_PDEATHSIG), so none outlives it.
 
 use std::io::Write;
 use std::path::{Path, PathBuf};
@@ -71,7 +75,7 @@ fn bin_dir() -> anyhow::Result<PathBuf> {
     Ok(exe.parent().map(Path::to_path_buf).unwrap_or_default())
 }
 
-fn spawn(name: &str, bin: &str, rig: &Path, dir: &Path) -> anyhow::Result<Proc> {
+fn spawn(name: &str, bin: &str, rig: &Path, dir: &Path, restarted: bool) -> anyhow::Result<Proc> {
     let path = bin_dir()?.join(bin);
     if !path.exists() {
         bail!(
@@ -79,13 +83,18 @@ fn spawn(name: &str, bin: &str, rig: &Path, dir: &Path) -> anyhow::Result<Proc> 
             path.display()
         );
     }
-    let log = std::fs::File::create(dir.join(format!("{name}.log")))?;
+    // A restarted process appends to its log.
+    let log = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(dir.join(format!("{name}.log")))?;
     let err = log.try_clone()?;
-    let child = Command::new(&path)
-        .arg("--rig")
-        .arg(rig)
-        .arg("--run-dir")
-        .arg(dir)
+    let mut cmd = Command::new(&path);
+    cmd.arg("--rig").arg(rig).arg("--run-dir").arg(dir);
+    if restarted {
+        cmd.arg("--restarted").arg("1");
+    }
+    let child = cmd
         .stdin(Stdio::null())
         .stdout(log)
         .stderr(err)
@@ -243,7 +252,7 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
     let mut restarts: Vec<(String, String)> = Vec::new();
     let result = (|| -> anyhow::Result<Outcome> {
         for n in CONSUMERS {
-            procs.push(spawn(n, n, &rig_abs, &dir)?);
+            procs.push(spawn(n, n, &rig_abs, &dir, false)?);
             let t = Instant::now();
             loop {
                 watch.poll()?;
@@ -269,7 +278,7 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
             }
         }
         if let Some((name, bin)) = boundary {
-            procs.push(spawn(name, bin, &rig_abs, &dir)?);
+            procs.push(spawn(name, bin, &rig_abs, &dir, false)?);
         }
         say(&format!(
             "all processes started in {:.2} s",
@@ -309,7 +318,7 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
                 if policy == Policy::Restart && restarts.len() < 10 {
                     restarts.push((name.clone(), how));
                     eprintln!("float up: restarting {name}");
-                    *p = spawn(&name, &name, &rig_abs, &dir)?;
+                    *p = spawn(&name, &name, &rig_abs, &dir, true)?;
                 } else {
                     return Ok(Outcome::Died(name, how));
                 }
@@ -346,11 +355,15 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
             std::thread::sleep(Duration::from_millis(20));
         }
     })();
-    // Stop in order: the boundary and sensing first, the actuator last.
+    // Stop in order: the supervisor (its stream ends: the actuator holds safe), sensing,
+    // the actuator, the hardware last.
     let mut exits = Vec::new();
-    for name in ["plant", "psd", "estimator", "supervisor", "actuator"] {
+    for name in ["supervisor", "estimator", "psd", "actuator", "plant"] {
         if let Some(p) = procs.iter_mut().find(|p| p.name == name) {
             exits.push((name.to_string(), stop(p, Duration::from_secs(3))));
+        }
+        if name == "supervisor" {
+            wait_until_safe(&mut watch, &mut procs, Duration::from_secs(1));
         }
     }
     let _ = watch.poll();
@@ -369,6 +382,31 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
         crate::summary::write(&dir, &sc, &rig, &outcome, wall, &exits, &restarts, &healths)?;
     say(&summary);
     Ok((dir, outcome))
+}
+
+/// After the supervisor stopped: waits (at most `limit`) until the actuator reports its
+/// safe state, while the hardware still ticks and the actuator lives; else returns.
+fn wait_until_safe(watch: &mut Watch, procs: &mut [Proc], limit: Duration) {
+    let t = Instant::now();
+    while t.elapsed() < limit {
+        let _ = watch.poll();
+        let alive = |procs: &mut [Proc], n: &str| {
+            procs
+                .iter_mut()
+                .find(|p| p.name == n)
+                .is_some_and(|p| matches!(p.child.try_wait(), Ok(None)))
+        };
+        let ticking = watch
+            .health("plant")
+            .is_some_and(|h| h.state == health_state::RUNNING);
+        let safe = watch
+            .health("actuator")
+            .is_some_and(|h| h.state == health_state::SAFE);
+        if safe || !ticking || !alive(procs, "actuator") || !alive(procs, "plant") {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
 }
 
 /// The primitive's name from its status code.

@@ -96,7 +96,8 @@ fn command(tick: u64, nozzle_n: [f64; 8]) -> SupervisorCommand {
         active: 1,
         prismatic: [1, 0],
         gripper: [0, 1],
-        _pad: [0; 3],
+        end: 0,
+        _pad: [0; 2],
     }
 }
 

@@ -592,8 +592,9 @@ const TICK_MAGIC: &[u8; 8] = b"FLTTICK1";
 
 /// The per-tick timing records of one process, `timing_<process>.bin` in the run folder,
 /// written only when the rig's `[timing] record` is set (otherwise every call is a no-op).
-/// Records go through a 1 MiB buffer (20000 ticks) and are flushed on [`TickLog::flush`]
-/// and on drop; a restarted process appends to its file.
+/// Each record is written out as it is pushed (one `write` of 48 bytes, after the tick's
+/// samples are sent), so a killed process loses none; a restarted process appends to its
+/// file.
 pub struct TickLog {
     out: Option<std::io::BufWriter<std::fs::File>>,
 }
@@ -610,7 +611,7 @@ impl TickLog {
             .append(true)
             .open(&path)?;
         let empty = f.metadata()?.len() == 0;
-        let mut out = std::io::BufWriter::with_capacity(1 << 20, f);
+        let mut out = std::io::BufWriter::with_capacity(256, f);
         if empty {
             out.write_all(TICK_MAGIC)?;
         }
@@ -642,7 +643,8 @@ impl TickLog {
         {
             b[8 * i..8 * i + 8].copy_from_slice(&v.to_le_bytes());
         }
-        out.write_all(&b)
+        out.write_all(&b)?;
+        out.flush()
     }
 
     /// Writes the buffered records out.

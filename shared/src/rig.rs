@@ -107,6 +107,10 @@ pub struct PlantConfig {
     pub servo: Servo,
     /// PSD optics and electronics.
     pub psd: PsdOptics,
+    /// The driver's own dead-man: with no valve and servo command for this many ticks in
+    /// `realtime`, every valve closes and the joints hold (as a valve driver with a
+    /// hardware watchdog does). Default 2.
+    pub command_timeout_periods: u32,
 }
 
 impl Default for PlantConfig {
@@ -122,6 +126,7 @@ impl Default for PlantConfig {
             encoder_counts: 40000.0,
             servo: Servo::default(),
             psd: PsdOptics::default(),
+            command_timeout_periods: 2,
         }
     }
 }
@@ -180,6 +185,9 @@ pub struct SupervisorConfig {
     pub max_age_ms: f64,
     /// An estimate with a position standard deviation above this is too uncertain (m).
     pub max_sigma: f64,
+    /// An estimate with a velocity standard deviation above this is too uncertain (m/s):
+    /// e.g. just after a restarted estimator fixed the units again. Default 0.003.
+    pub max_rate_sigma: f64,
 }
 
 impl Default for SupervisorConfig {
@@ -189,6 +197,7 @@ impl Default for SupervisorConfig {
             zeta: 1.0,
             max_age_ms: 100.0,
             max_sigma: 0.01,
+            max_rate_sigma: 0.003,
         }
     }
 }
@@ -417,6 +426,43 @@ fn d_hybrid_spin_us() -> f64 {
     50.0
 }
 
+/// What a [`Fault`] does.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FaultKind {
+    /// The PSD does not see the bulbs (their spots are off the detector or too dim).
+    PsdDropout,
+    /// The PSD sees the bulbs displaced by `offset_m` (a reflection, a stray light).
+    PsdOutlier,
+}
+
+/// A sensor fault the plant injects over a time window (`[[fault]]`).
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Fault {
+    /// What happens.
+    pub kind: FaultKind,
+    /// Start, in simulated time (s).
+    pub at_s: f64,
+    /// Duration (s).
+    pub for_s: f64,
+    /// The bulbs affected (indices as in `bulbs.csv`: RS 0 1, MS 2 3, AS 4 5). Default all.
+    #[serde(default)]
+    pub bulbs: Option<Vec<usize>>,
+    /// `psd_outlier`: the displacement of the bulbs on the table plane `[x, y]` (m).
+    #[serde(default)]
+    pub offset_m: [f64; 2],
+}
+
+impl Fault {
+    /// Whether the fault acts at simulated time `t` on bulb `b`.
+    pub fn acts(&self, t: f64, b: usize) -> bool {
+        t >= self.at_s
+            && t < self.at_s + self.for_s
+            && self.bulbs.as_ref().is_none_or(|v| v.contains(&b))
+    }
+}
+
 /// How the processes wait and where they run (`[timing]`). The defaults are what a shared
 /// host wants: event waits, no pinning, no per-tick records.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
@@ -512,6 +558,10 @@ pub struct RigConfig {
     /// Wait strategy, CPU placement, per-tick timing records.
     #[serde(default)]
     pub timing: TimingConfig,
+    /// Faults the plant injects into its sensor data (`[[fault]]`), for fault-injection
+    /// runs. Default none.
+    #[serde(default, rename = "fault")]
+    pub faults: Vec<Fault>,
     /// The folder the rig file is in (set when loaded), to resolve relative paths.
     #[serde(skip)]
     pub base_dir: PathBuf,
@@ -613,6 +663,9 @@ impl RigConfig {
         pos(p.latch_angle_deg, "plant.latch_angle_deg", &mut out);
         pos(p.prismatic_s, "plant.prismatic_s", &mut out);
         pos(p.encoder_counts, "plant.encoder_counts", &mut out);
+        if p.command_timeout_periods == 0 {
+            out.push("plant.command_timeout_periods: must be >= 1".into());
+        }
         pos(p.servo.kp, "plant.servo.kp", &mut out);
         nonneg(p.servo.kd, "plant.servo.kd", &mut out);
         pos(p.servo.max_torque, "plant.servo.max_torque", &mut out);
@@ -639,6 +692,7 @@ impl RigConfig {
         pos(s.zeta, "supervisor.zeta", &mut out);
         pos(s.max_age_ms, "supervisor.max_age_ms", &mut out);
         pos(s.max_sigma, "supervisor.max_sigma", &mut out);
+        pos(s.max_rate_sigma, "supervisor.max_rate_sigma", &mut out);
         let a = &self.actuator;
         nonneg(a.min_on_ms, "actuator.min_on_ms", &mut out);
         nonneg(a.valve_open_ms, "actuator.valve_open_ms", &mut out);
@@ -655,6 +709,27 @@ impl RigConfig {
                 a.min_on_ms,
                 1e3 / self.control_rate_hz
             ));
+        }
+        for (i, f) in self.faults.iter().enumerate() {
+            nonneg(f.at_s, &format!("fault[{i}].at_s"), &mut out);
+            pos(f.for_s, &format!("fault[{i}].for_s"), &mut out);
+            if let Some(b) = f
+                .bulbs
+                .as_ref()
+                .and_then(|v| v.iter().find(|&&b| b >= crate::wire::MAX_BULBS))
+            {
+                out.push(format!(
+                    "fault[{i}].bulbs: bulb {b} does not exist (0..{})",
+                    crate::wire::MAX_BULBS - 1
+                ));
+            }
+            for (k, v) in f.offset_m.iter().enumerate() {
+                if !v.is_finite() || v.abs() > 10.0 {
+                    out.push(format!(
+                        "fault[{i}].offset_m[{k}]: must be within +-10 m (got {v})"
+                    ));
+                }
+            }
         }
         let t = &self.timing;
         if !t.hybrid_spin_us.is_finite() || t.hybrid_spin_us < 0.0 || t.hybrid_spin_us > 1e6 {

@@ -40,6 +40,9 @@ pub mod services {
     pub const COMMAND: &str = "float/sup/command";
     /// Supervisor status: step, primitive, progress, announced events.
     pub const SUPERVISOR: &str = "float/sup/status";
+    /// The membership the supervisor has announced (where each workpiece is, the
+    /// docking), every tick: what a restarted estimator starts from.
+    pub const MEMBERSHIP: &str = "float/sup/membership";
     /// Plant ground truth: for tests and evaluation only, never the control path.
     pub const TRUTH: &str = "float/plant/truth";
     /// Status of a process: `float/<process>/health`.
@@ -203,8 +206,11 @@ pub struct SupervisorCommand {
     pub prismatic: [u8; 2],
     /// Grippers per arm: 0 open, 1 closed.
     pub gripper: [u8; 2],
+    /// 1: the supervisor stops, no command follows (the actuator goes safe at once and
+    /// does not wait for the next one); 0 otherwise.
+    pub end: u8,
     /// Reserved, zero.
-    pub _pad: [u8; 3],
+    pub _pad: [u8; 2],
 }
 
 /// Kinds of events the supervisor announces.
@@ -324,6 +330,180 @@ impl Default for Health {
     }
 }
 
+/// Most workpieces a [`Membership`] carries.
+pub const MAX_PARTS: usize = MAX_BODIES - 9;
+
+/// Holder kinds of a [`Membership`].
+pub mod holder_kind {
+    /// In a slot of a table (`index` = table, `slot` = slot).
+    pub const SLOT: u8 = 0;
+    /// In a gripper (`index` = arm).
+    pub const GRIPPER: u8 = 1;
+    /// Joined to another workpiece (`index` = that workpiece).
+    pub const JOINED: u8 = 2;
+}
+
+/// The supervisor's membership on [`services::MEMBERSHIP`]: where each workpiece is and
+/// the docking in force, as the announced events left them. Published every tick after
+/// the status; a restarted estimator takes its membership from here.
+#[derive(Debug, Clone, Copy, Default, PartialEq, ZeroCopySend)]
+#[type_name("float::Membership::v1")]
+#[repr(C)]
+pub struct Membership {
+    /// Stamp of the estimate the supervisor last acted on.
+    pub stamp: Stamp,
+    /// Sequence number of the last event announced (as on the status).
+    pub event_seq: u32,
+    /// Number of workpieces.
+    pub n: u8,
+    /// 1: docked (the `dock_*` fields hold).
+    pub docked: u8,
+    /// Docked table (0 MS, 1 AS).
+    pub dock_table: u8,
+    /// Docked arm (0 A, 1 B).
+    pub dock_arm: u8,
+    /// The workpiece at the contact.
+    pub dock_part: u8,
+    /// The slot of a release docking, 255 for a pickup docking.
+    pub dock_slot: u8,
+    /// Per workpiece: [`holder_kind`].
+    pub kind: [u8; MAX_PARTS],
+    /// Per workpiece: table, arm or workpiece index (see [`holder_kind`]).
+    pub index: [u8; MAX_PARTS],
+    /// Per workpiece: slot index (kind `SLOT`).
+    pub slot: [u8; MAX_PARTS],
+    /// Reserved, zero.
+    pub _pad: [u8; 6],
+    /// Per workpiece: its frame in the holder's frame `[x, y, theta]` (m, rad).
+    pub rel: [[f64; 3]; MAX_PARTS],
+}
+
+impl Membership {
+    /// The wire form of a membership (`None` if it has more than [`MAX_PARTS`] parts).
+    pub fn from_world(
+        holders: &[crate::world::Holder],
+        dock: Option<crate::world::Dock>,
+    ) -> Option<Self> {
+        use crate::world::Holder;
+        if holders.len() > MAX_PARTS {
+            return None;
+        }
+        let mut m = Membership {
+            n: holders.len() as u8,
+            ..Membership::default()
+        };
+        for (i, h) in holders.iter().enumerate() {
+            let (kind, index, slot, rel) = match *h {
+                Holder::Slot { table, slot, rel } => (holder_kind::SLOT, table.index(), slot, rel),
+                Holder::Gripper { arm, rel } => (holder_kind::GRIPPER, arm.index(), 0, rel),
+                Holder::Joined { to, rel } => (holder_kind::JOINED, to, 0, rel),
+            };
+            m.kind[i] = kind;
+            m.index[i] = index as u8;
+            m.slot[i] = slot.min(255) as u8;
+            m.rel[i] = [rel.p.x, rel.p.y, rel.theta];
+        }
+        if let Some(d) = dock {
+            m.docked = 1;
+            m.dock_table = d.table.index() as u8;
+            m.dock_arm = d.arm.index() as u8;
+            m.dock_part = d.part as u8;
+            m.dock_slot = d.slot.map_or(255, |s| s.min(254) as u8);
+        }
+        Some(m)
+    }
+
+    /// The membership for `model`, checked: every index in range, every pose finite, no
+    /// cycle of joined parts.
+    #[allow(clippy::type_complexity)]
+    pub fn to_world(
+        &self,
+        model: &crate::model::Model,
+    ) -> Result<(Vec<crate::world::Holder>, Option<crate::world::Dock>), String> {
+        use crate::geom::Pose;
+        use crate::model::{ArmId, TableId};
+        use crate::world::{Dock, Holder};
+        let n = self.n as usize;
+        if n != model.workpieces.len() || n > MAX_PARTS {
+            return Err(format!(
+                "{n} workpieces, the model has {}",
+                model.workpieces.len()
+            ));
+        }
+        let table = |i: u8| match i {
+            0 => Ok(TableId::Material),
+            1 => Ok(TableId::Assembly),
+            _ => Err(format!("table {i} does not exist")),
+        };
+        let arm = |i: u8| match i {
+            0 => Ok(ArmId::A),
+            1 => Ok(ArmId::B),
+            _ => Err(format!("arm {i} does not exist")),
+        };
+        let mut holders = Vec::with_capacity(n);
+        for i in 0..n {
+            let [x, y, th] = self.rel[i];
+            if !(x.is_finite() && y.is_finite() && th.is_finite()) {
+                return Err(format!("workpiece {i}: pose not finite"));
+            }
+            let rel = Pose::new(x, y, th);
+            holders.push(match self.kind[i] {
+                holder_kind::SLOT => {
+                    let t = table(self.index[i])?;
+                    let slot = self.slot[i] as usize;
+                    if slot >= model.table(t).slots.len() {
+                        return Err(format!("workpiece {i}: slot {slot} does not exist"));
+                    }
+                    Holder::Slot {
+                        table: t,
+                        slot,
+                        rel,
+                    }
+                }
+                holder_kind::GRIPPER => Holder::Gripper {
+                    arm: arm(self.index[i])?,
+                    rel,
+                },
+                holder_kind::JOINED => {
+                    let to = self.index[i] as usize;
+                    if to >= n || to == i {
+                        return Err(format!("workpiece {i}: joined to {to}"));
+                    }
+                    Holder::Joined { to, rel }
+                }
+                k => return Err(format!("workpiece {i}: holder kind {k}")),
+            });
+        }
+        for i in 0..n {
+            let mut j = i;
+            for _ in 0..=n {
+                match holders[j] {
+                    Holder::Joined { to, .. } => j = to,
+                    _ => break,
+                }
+            }
+            if matches!(holders[j], Holder::Joined { .. }) {
+                return Err(format!("workpiece {i}: a cycle of joined parts"));
+            }
+        }
+        let dock = if self.docked == 1 {
+            let part = self.dock_part as usize;
+            if part >= n {
+                return Err(format!("docking at workpiece {part}"));
+            }
+            Some(Dock {
+                table: table(self.dock_table)?,
+                arm: arm(self.dock_arm)?,
+                part,
+                slot: (self.dock_slot != 255).then_some(self.dock_slot as usize),
+            })
+        } else {
+            None
+        };
+        Ok((holders, dock))
+    }
+}
+
 /// One body of the ground truth: `[mass, inertia, x, y, theta, vx, vy, omega]`.
 pub type TruthBody = [f64; 8];
 
@@ -391,6 +571,10 @@ mod tests {
         assert_eq!(size_of::<SupervisorStatus>(), 24 + 8 + 8 + 16 + 8 + 96);
         assert_eq!(size_of::<Health>(), 24 + 48 + 8 + 96);
         assert_eq!(size_of::<Truth>(), 24 + 8 * 8 * MAX_BODIES + 8 + 32);
+        assert_eq!(
+            size_of::<Membership>(),
+            24 + 4 + 6 + 3 * MAX_PARTS + 6 + 24 * MAX_PARTS
+        );
     }
 
     #[test]

@@ -57,6 +57,9 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
         Clock::Realtime => Duration::from_nanos(rig.period_ns() / 2),
     };
     let mut was_safe = true;
+    // The supervisor ended its stream (it stopped): do not wait for commands until one
+    // comes again.
+    let mut ended = false;
     while !ipc::termination_requested() {
         if !ticks.wait(Duration::from_millis(100))? {
             continue;
@@ -72,12 +75,13 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
             let mut got = false;
             for c in commands.drain()? {
                 act.on_command(&c, tick);
-                got |= c.stamp.tick >= tick;
+                ended = c.end == 1;
+                got |= c.stamp.tick >= tick && !ended;
             }
             if got {
                 cmd_ns = ipc::now_ns();
             }
-            if got || ipc::termination_requested() {
+            if got || ended || ipc::termination_requested() {
                 break;
             }
             let left = deadline.saturating_duration_since(std::time::Instant::now());
@@ -118,7 +122,19 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
         }
         health.tick()?;
     }
+    // Stopping: the hardware gets closed valves and held joints for the next tick before
+    // the stream ends (the plant or driver also closes them by its own dead-man).
+    if let Some(last) = act.last_cycle() {
+        let mut next = last;
+        next.tick += 1;
+        let (mut v, mut s) = act.safe_output(next);
+        let now = ipc::now_ns();
+        v.stamp.sent_ns = now;
+        s.stamp.sent_ns = now;
+        servos.send(s)?;
+        valves.send(v)?;
+    }
     tick_log.flush()?;
-    health.set(health_state::STOPPED, "stopped: valves closed")?;
+    health.set(health_state::STOPPED, "stopped: valves closed, joints held")?;
     Ok(())
 }

@@ -5,6 +5,12 @@
 //! hardware before its PSD frame, so it is already buffered; the valve command and the
 //! supervisor status of tick k-1 arrived before the hardware advanced to tick k, so the
 //! inputs of every update are fixed by the tick: lockstep runs are deterministic.
+//!
+//! Started again by `float up` after a crash (`--restarted 1`), it knows nothing of the
+//! run: it publishes invalid estimates (the supervisor holds) until the supervisor's
+//! membership arrives, then fixes every unit from its bulbs with its rates unknown. Its
+//! record (`estimates.csv`, with the running counts of lost and outlying bulbs) is flushed
+//! every tick; a restarted process appends to it.
 
 use std::time::Duration;
 
@@ -12,7 +18,9 @@ use float_processes::estimator::Estimator;
 use float_shared::ipc::{self, health_state, HealthPub, ProcArgs, RigNode, TickLog, TickRecord};
 use float_shared::rig::RigConfig;
 use float_shared::scenario::Scenario;
-use float_shared::wire::{services, Bulbs, EncoderFrame, Estimate, SupervisorStatus, ValveCommand};
+use float_shared::wire::{
+    services, Bulbs, EncoderFrame, Estimate, Membership, SupervisorStatus, ValveCommand,
+};
 
 fn main() {
     ipc::die_with_parent();
@@ -28,12 +36,17 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
     let rig = RigConfig::from_file(&args.rig).map_err(anyhow::Error::msg)?;
     let sc = Scenario::from_file(&rig.resolve(&rig.scenario)).map_err(anyhow::Error::msg)?;
     let mut est = Estimator::from_rig(&sc, &rig);
+    let restarted = args.extra.iter().any(|(k, v)| k == "restarted" && v == "1");
+    if restarted {
+        est.cold_start();
+    }
     let node = RigNode::for_process(&rig, "estimator")?;
     let mut ticks = TickLog::create(&rig, args.run_dir.as_deref(), "estimator")?;
     let bulbs = node.subscriber::<Bulbs>(services::BULBS)?;
     let encoders = node.subscriber::<EncoderFrame>(services::HW_ENCODERS)?;
     let valves = node.subscriber::<ValveCommand>(services::HW_VALVES)?;
     let status = node.subscriber::<SupervisorStatus>(services::SUPERVISOR)?;
+    let membership = node.subscriber::<Membership>(services::MEMBERSHIP)?;
     let state = node.publisher::<Estimate>(services::STATE)?;
     let mut health = HealthPub::new(&node, "estimator", 10)?;
     // The estimates, for evaluation against the plant's ground truth.
@@ -41,20 +54,29 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
         Some(d) => {
             use std::io::Write;
             let p = d.join("estimates.csv");
-            let mut f = std::io::BufWriter::new(std::fs::File::create(&p)?);
-            let mut h = String::from("t,tick,valid");
-            for s in ["rs", "ms", "as"] {
-                for c in ["x", "y", "theta", "vx", "vy", "omega", "sx", "sy", "stheta"] {
-                    h += &format!(",{s}_{c}");
+            let file = std::fs::OpenOptions::new()
+                .create(true)
+                .append(true)
+                .open(&p)?;
+            let empty = file.metadata()?.len() == 0;
+            let mut f = std::io::BufWriter::new(file);
+            if empty {
+                let mut h = String::from("t,tick,valid");
+                for s in ["rs", "ms", "as"] {
+                    for c in ["x", "y", "theta", "vx", "vy", "omega", "sx", "sy", "stheta"] {
+                        h += &format!(",{s}_{c}");
+                    }
                 }
+                h += ",bulbs_lost,outliers";
+                writeln!(f, "{h}")?;
             }
-            writeln!(f, "{h}")?;
             Some(f)
         }
         None => None,
     };
     health.set(health_state::READY, "waiting for bulbs")?;
     let mut last: Option<u64> = None;
+    let mut members_rejected = 0u64;
     while !ipc::termination_requested() {
         if !bulbs.wait(Duration::from_millis(100))? {
             continue;
@@ -69,8 +91,26 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
                 health.health.gaps += b.stamp.tick - l - 1;
             }
             last = Some(b.stamp.tick);
+            for m in membership.drain()? {
+                match est.take_membership(&m) {
+                    Ok(true) => {
+                        eprintln!(
+                            "estimator: took the supervisor's membership at tick {} (event {})",
+                            b.stamp.tick, m.event_seq
+                        );
+                        health.set(health_state::RUNNING, "membership from the supervisor")?;
+                    }
+                    Ok(false) => {}
+                    Err(e) => {
+                        members_rejected += 1;
+                        eprintln!("estimator: membership rejected: {e}");
+                    }
+                }
+            }
             for s in status.drain()? {
-                est.set_supervisor(&s);
+                if !est.awaits_membership() {
+                    est.set_supervisor(&s);
+                }
             }
             for v in valves.drain()? {
                 if v.stamp.tick < b.stamp.tick {
@@ -100,14 +140,15 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
                         write!(f, ",{}", v.sqrt())?;
                     }
                 }
-                writeln!(f)?;
+                let c = est.counters();
+                writeln!(f, ",{},{}", c.bulbs_lost, c.outliers)?;
+                f.flush()?;
             }
             let c = *est.counters();
             let h = &mut health.health;
             h.stamp = b.stamp;
             h.cycles += 1;
-            h.rejected = c.rejected + c.outliers + c.encoder_rejected;
-            h.stale += 0;
+            h.rejected = c.rejected + c.outliers + c.encoder_rejected + members_rejected;
             h.compute_ns = ipc::now_ns() - t0;
             h.state = health_state::RUNNING;
             ticks.push(&TickRecord {

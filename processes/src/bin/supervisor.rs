@@ -3,8 +3,11 @@
 //! Wakes on each estimate, reads the switches from the encoder frame of the same tick,
 //! runs one control cycle of [`float_processes::supervisor::Supervisor`], publishes its
 //! status (first: the estimator applies announced events on the next tick) and then the
-//! command. Writes the step log to `events.csv` in the run folder. A stale estimate makes
-//! it hold (no thrust, joints held), reported on its status.
+//! command, then its membership (what a restarted estimator starts from). Writes the step
+//! log to `events.csv` in the run folder, flushed as it is written. A stale or too
+//! uncertain estimate makes it hold (no thrust, joints held), reported on its status. On
+//! SIGTERM/SIGINT it sends a last command that ends the stream (hold, `end = 1`), so the
+//! actuator goes safe at once.
 
 use std::io::Write;
 use std::time::Duration;
@@ -14,7 +17,9 @@ use float_processes::supervisor::Supervisor;
 use float_shared::ipc::{self, health_state, HealthPub, ProcArgs, RigNode, TickLog, TickRecord};
 use float_shared::rig::RigConfig;
 use float_shared::scenario::Scenario;
-use float_shared::wire::{services, EncoderFrame, Estimate, SupervisorCommand, SupervisorStatus};
+use float_shared::wire::{
+    services, EncoderFrame, Estimate, Membership, SupervisorCommand, SupervisorStatus,
+};
 
 fn main() {
     ipc::die_with_parent();
@@ -35,6 +40,7 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
     let encoders = node.subscriber::<EncoderFrame>(services::HW_ENCODERS)?;
     let status_pub = node.publisher::<SupervisorStatus>(services::SUPERVISOR)?;
     let command = node.publisher::<SupervisorCommand>(services::COMMAND)?;
+    let membership = node.publisher::<Membership>(services::MEMBERSHIP)?;
     let mut health = HealthPub::new(&node, "supervisor", 10)?;
     let mut sup = Supervisor::new(&sc, &rig.supervisor, rig.plant.prismatic_s);
     let mut log = match &args.run_dir {
@@ -97,6 +103,9 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
             status_pub.send(st)?;
             cmd.stamp.sent_ns = now;
             command.send(cmd)?;
+            if let Some(m) = sup.membership() {
+                membership.send(m)?;
+            }
             let h = &mut health.health;
             h.cycles += 1;
             h.stamp = est.stamp;
@@ -111,7 +120,9 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
                 compute_ns: now - t0,
             })?;
             if let Some(f) = log.as_mut() {
-                for l in sup.take_log() {
+                let lines = sup.take_log();
+                let any = !lines.is_empty();
+                for l in lines {
                     write!(
                         f,
                         "{},{},{},{}",
@@ -124,6 +135,9 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
                         write!(f, ",{x}")?;
                     }
                     writeln!(f)?;
+                }
+                if any {
+                    f.flush()?;
                 }
             }
             if sup.finished() && !reported_end {
@@ -147,10 +161,17 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
             health.tick()?;
         }
     }
+    // The end of the command stream: the actuator holds safe at once.
+    let mut last = sup.final_command();
+    last.stamp.sent_ns = ipc::now_ns();
+    command.send(last)?;
     if let Some(mut f) = log {
         f.flush()?;
     }
     ticks.flush()?;
-    health.set(health_state::STOPPED, "stopped")?;
+    health.set(
+        health_state::STOPPED,
+        "stopped: command stream ended (hold)",
+    )?;
     Ok(())
 }
