@@ -3,108 +3,21 @@
 //! from the run folder (the plant's ground truth, the estimator's record, the summary).
 
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
-use std::process::Output;
+use std::path::PathBuf;
 use std::sync::OnceLock;
 
-use float_tests::{float, read_bodies, read_numeric, repo, BodyRow};
-
-/// A rig file for a test: its own domain, absolute paths, a scratch run folder.
-struct TestRig {
-    dir: PathBuf,
-    rig: PathBuf,
-    domain: String,
-}
-
-impl TestRig {
-    fn new(tag: &str, extra: &str, scenario: Option<&str>) -> Self {
-        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("rig-{tag}"));
-        let _ = std::fs::remove_dir_all(&dir);
-        std::fs::create_dir_all(&dir).unwrap();
-        let domain = format!("ft{}{tag}", std::process::id());
-        let scenario_path = match scenario {
-            Some(text) => {
-                let p = dir.join("scenario.toml");
-                std::fs::write(&p, text).unwrap();
-                p
-            }
-            None => repo().join("config/l_assembly.toml"),
-        };
-        let text = format!(
-            "scenario = {:?}\ndomain = {:?}\n{extra}\n[psd]\ncalibration = {:?}\n",
-            scenario_path.display().to_string(),
-            domain,
-            repo()
-                .join("config/psd_calibration.toml")
-                .display()
-                .to_string()
-        );
-        let rig = dir.join("rig.toml");
-        std::fs::write(&rig, text).unwrap();
-        Self { dir, rig, domain }
-    }
-
-    fn up(&self, run: &str) -> (PathBuf, Output) {
-        let out_dir = self.dir.join(run);
-        let out = float(&[
-            "up",
-            self.rig.to_str().unwrap(),
-            "--out",
-            out_dir.to_str().unwrap(),
-            "--quiet",
-            "--max-wall",
-            "600",
-        ]);
-        self.assert_clean();
-        (out_dir, out)
-    }
-
-    /// No shared-memory file of the domain is left (iceoryx2 keeps one small global
-    /// management file per domain by design; that one is allowed).
-    fn assert_clean(&self) {
-        let left: Vec<String> = std::fs::read_dir("/dev/shm")
-            .map(|d| {
-                d.flatten()
-                    .map(|e| e.file_name().to_string_lossy().into_owned())
-                    .filter(|n| n.starts_with(&self.domain) && !n.ends_with(".global_mgmt"))
-                    .collect()
-            })
-            .unwrap_or_default();
-        assert!(left.is_empty(), "shared memory left behind: {left:?}");
-        // No process of this rig is alive: every child was started with --rig <this file>.
-        let rig = self.rig.to_string_lossy().into_owned();
-        let alive: Vec<String> = std::fs::read_dir("/proc")
-            .unwrap()
-            .flatten()
-            .filter_map(|e| std::fs::read(e.path().join("cmdline")).ok())
-            .map(|c| String::from_utf8_lossy(&c).replace('\0', " "))
-            .filter(|c| c.contains(&rig) && !c.contains(" up "))
-            .collect();
-        assert!(alive.is_empty(), "processes left behind: {alive:?}");
-    }
-}
-
-fn summary(dir: &Path) -> toml::Table {
-    let text = std::fs::read_to_string(dir.join("summary.toml"))
-        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
-    text.parse().unwrap()
-}
-
-fn f(t: &toml::Table, path: &[&str]) -> f64 {
-    let mut v = t.get(path[0]).unwrap_or_else(|| panic!("{path:?}"));
-    for p in &path[1..] {
-        v = v.get(p).unwrap_or_else(|| panic!("{path:?}"));
-    }
-    v.as_float()
-        .or_else(|| v.as_integer().map(|i| i as f64))
-        .unwrap()
-}
+use float_tests::{f, float, read_bodies, read_numeric, repo, summary, BodyRow, TestRig};
 
 /// The default L assembly, run once for the tests of this file.
 fn l_run() -> &'static (TestRig, PathBuf) {
     static RUN: OnceLock<(TestRig, PathBuf)> = OnceLock::new();
     RUN.get_or_init(|| {
-        let rig = TestRig::new("l", "clock = \"lockstep\"\nseed = 7", None);
+        let rig = TestRig::new(
+            env!("CARGO_TARGET_TMPDIR"),
+            "l",
+            "clock = \"lockstep\"\nseed = 7",
+            None,
+        );
         let (dir, out) = rig.up("a");
         assert!(
             out.status.success(),
@@ -301,6 +214,7 @@ fn lockstep_runs_are_identical_and_replay_gives_the_same_decisions() {
     }
     // Replay the recorded boundary log into a fresh pipeline.
     let replay = TestRig::new(
+        env!("CARGO_TARGET_TMPDIR"),
         "replay",
         &format!(
             "[boundary]\nsource = \"replay\"\nlog = {:?}\n",
@@ -335,7 +249,12 @@ fn a_realtime_run_completes_with_its_timing_figures() {
     let cut = base.find("[[step]]").unwrap();
     let scenario = base[..cut].to_string()
         + "[[step]]\ndo = \"S\"\nduration = 2.0\na = { pose = [0.42, 0.10, 0.0] }\n\n[[step]]\ndo = \"wait\"\nduration = 1.0\n";
-    let rig = TestRig::new("rt", "clock = \"realtime\"", Some(&scenario));
+    let rig = TestRig::new(
+        env!("CARGO_TARGET_TMPDIR"),
+        "rt",
+        "clock = \"realtime\"",
+        Some(&scenario),
+    );
     let (dir, out) = rig.up("a");
     assert!(
         out.status.success(),
@@ -364,7 +283,7 @@ fn a_realtime_run_completes_with_its_timing_figures() {
 
 #[test]
 fn float_up_check_validates_without_starting_anything() {
-    let rig = TestRig::new("check", "", None);
+    let rig = TestRig::new(env!("CARGO_TARGET_TMPDIR"), "check", "", None);
     let out = float(&["up", "--check", rig.rig.to_str().unwrap()]);
     assert!(
         out.status.success(),
@@ -385,7 +304,7 @@ fn float_up_check_validates_without_starting_anything() {
 
 #[test]
 fn after_kill_9_of_float_up_its_children_die_and_the_next_start_is_clean() {
-    let rig = TestRig::new("kill9", "", None);
+    let rig = TestRig::new(env!("CARGO_TARGET_TMPDIR"), "kill9", "", None);
     let out_dir = rig.dir.join("killed");
     let mut child = std::process::Command::new(float_tests::bin("float"))
         .args([

@@ -7,7 +7,7 @@
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Output};
+use std::process::{Child, Command, Output};
 
 /// Path of a workspace binary (`float`, `plant`, ...), next to the test executable's
 /// folder.
@@ -145,5 +145,169 @@ pub fn read_events(path: &Path) -> Vec<BTreeMap<String, String>> {
                 .zip(r.iter().map(str::to_string))
                 .collect()
         })
+        .collect()
+}
+
+/// A rig file for a test: its own iceoryx2 domain, absolute paths, a scratch folder
+/// under `base` (the test's `CARGO_TARGET_TMPDIR`).
+pub struct TestRig {
+    /// The scratch folder.
+    pub dir: PathBuf,
+    /// The rig file.
+    pub rig: PathBuf,
+    /// Its iceoryx2 domain.
+    pub domain: String,
+}
+
+impl TestRig {
+    /// A rig with `extra` TOML after the top-level keys (before `[psd]`), on the shipped
+    /// L assembly or on the scenario text given.
+    pub fn new(base: &str, tag: &str, extra: &str, scenario: Option<&str>) -> Self {
+        let dir = Path::new(base).join(format!("rig-{tag}"));
+        let _ = std::fs::remove_dir_all(&dir);
+        std::fs::create_dir_all(&dir).unwrap();
+        let domain = format!("ft{}{tag}", std::process::id());
+        let scenario_path = match scenario {
+            Some(text) => {
+                let p = dir.join("scenario.toml");
+                std::fs::write(&p, text).unwrap();
+                p
+            }
+            None => repo().join("config/l_assembly.toml"),
+        };
+        let text = format!(
+            "scenario = {:?}\ndomain = {:?}\n{extra}\n[psd]\ncalibration = {:?}\n",
+            scenario_path.display().to_string(),
+            domain,
+            repo()
+                .join("config/psd_calibration.toml")
+                .display()
+                .to_string()
+        );
+        let rig = dir.join("rig.toml");
+        std::fs::write(&rig, text).unwrap();
+        Self { dir, rig, domain }
+    }
+
+    /// Runs `float up` on the rig into the run folder `run` (quiet, 600 s at most) and
+    /// checks that nothing is left behind.
+    pub fn up(&self, run: &str) -> (PathBuf, Output) {
+        let out_dir = self.dir.join(run);
+        let out = float(&[
+            "up",
+            self.rig.to_str().unwrap(),
+            "--out",
+            out_dir.to_str().unwrap(),
+            "--quiet",
+            "--max-wall",
+            "600",
+        ]);
+        self.assert_clean();
+        (out_dir, out)
+    }
+
+    /// Starts `float up` on the rig into the run folder `run` without waiting; its
+    /// standard output and error go to `run.out` beside the run folder.
+    pub fn spawn_up(&self, run: &str, extra: &[&str]) -> (PathBuf, Child) {
+        let out_dir = self.dir.join(run);
+        let log = std::fs::File::create(self.dir.join(format!("{run}.out"))).unwrap();
+        let child = Command::new(bin("float"))
+            .args(["up", self.rig.to_str().unwrap(), "--out"])
+            .arg(&out_dir)
+            .arg("--quiet")
+            .args(extra)
+            .current_dir(repo())
+            .stdout(log.try_clone().unwrap())
+            .stderr(log)
+            .spawn()
+            .expect("start float up");
+        (out_dir, child)
+    }
+
+    /// The pids and command lines of this rig's live processes (every child gets
+    /// `--rig <file>`).
+    pub fn processes(&self) -> Vec<(u32, String)> {
+        let rig = self.rig.to_string_lossy().into_owned();
+        std::fs::read_dir("/proc")
+            .unwrap()
+            .flatten()
+            .filter_map(|e| {
+                let pid: u32 = e.file_name().to_str()?.parse().ok()?;
+                let c = std::fs::read(e.path().join("cmdline")).ok()?;
+                let c = String::from_utf8_lossy(&c).replace('\0', " ");
+                c.contains(&rig).then_some((pid, c))
+            })
+            .collect()
+    }
+
+    /// The pid of this rig's process `name` (`plant`, `psd`, ...), if it runs.
+    pub fn pid_of(&self, name: &str) -> Option<u32> {
+        let tail = format!("/{name} --rig ");
+        self.processes()
+            .into_iter()
+            .find(|(_, c)| c.contains(&tail))
+            .map(|(p, _)| p)
+    }
+
+    /// No shared-memory file of the domain is left (iceoryx2 keeps one small global
+    /// management file per domain by design; that one is allowed), and no process of
+    /// the rig is alive.
+    pub fn assert_clean(&self) {
+        let left: Vec<String> = std::fs::read_dir("/dev/shm")
+            .map(|d| {
+                d.flatten()
+                    .map(|e| e.file_name().to_string_lossy().into_owned())
+                    .filter(|n| n.starts_with(&self.domain) && !n.ends_with(".global_mgmt"))
+                    .collect()
+            })
+            .unwrap_or_default();
+        assert!(left.is_empty(), "shared memory left behind: {left:?}");
+        let alive: Vec<String> = self
+            .processes()
+            .into_iter()
+            .map(|(_, c)| c)
+            .filter(|c| !c.contains(" up "))
+            .collect();
+        assert!(alive.is_empty(), "processes left behind: {alive:?}");
+    }
+}
+
+/// Sends signal `sig` (`KILL`, `STOP`, ...) to `pid` with kill(1).
+pub fn signal(pid: u32, sig: &str) {
+    let st = Command::new("kill")
+        .args([format!("-{sig}"), pid.to_string()])
+        .status()
+        .expect("kill");
+    assert!(st.success(), "kill -{sig} {pid}");
+}
+
+/// The run folder's `summary.toml`.
+pub fn summary(dir: &Path) -> toml::Table {
+    let text = std::fs::read_to_string(dir.join("summary.toml"))
+        .unwrap_or_else(|e| panic!("{}: {e}", dir.display()));
+    text.parse().unwrap()
+}
+
+/// A number of a TOML table by its path.
+pub fn f(t: &toml::Table, path: &[&str]) -> f64 {
+    let mut v = t.get(path[0]).unwrap_or_else(|| panic!("{path:?}"));
+    for p in &path[1..] {
+        v = v.get(p).unwrap_or_else(|| panic!("{path:?}"));
+    }
+    v.as_float()
+        .or_else(|| v.as_integer().map(|i| i as f64))
+        .unwrap()
+}
+
+/// The ticks of a tick log (`timing_<process>.bin`: 8 bytes of magic, then 48-byte
+/// records whose first field is the tick), complete records only.
+pub fn tick_log_ticks(path: &Path) -> Vec<u64> {
+    let b = std::fs::read(path).unwrap_or_default();
+    if b.len() < 8 {
+        return Vec::new();
+    }
+    b[8..]
+        .chunks_exact(48)
+        .map(|c| u64::from_le_bytes(c[..8].try_into().unwrap()))
         .collect()
 }

@@ -353,7 +353,7 @@ pub fn read(path: &Path) -> Result<Calibration, CalibrateError> {
         msg,
     };
     let cal: Calibration =
-        toml::from_str(&text).map_err(|e| invalid(e.to_string().trim_end().to_string()))?;
+        toml::from_str(&text).map_err(|e| invalid(float_shared::tomlpath::describe(&text, &e)))?;
     for (name, c) in [("cx", &cal.cx), ("cy", &cal.cy)] {
         if let Some(i) = c.iter().position(|v| !v.is_finite()) {
             return Err(invalid(format!(

@@ -131,6 +131,9 @@ pub fn write(
         }
     }
     writeln!(t, "\n[processes]")?;
+    // The order they were stopped in (the supervisor first, the hardware last).
+    let order: Vec<String> = exits.iter().map(|(n, _)| format!("{n:?}")).collect();
+    writeln!(t, "stop_order = [{}]", order.join(", "))?;
     for (n, how) in exits {
         let h = healths
             .iter()

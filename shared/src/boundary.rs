@@ -2,19 +2,20 @@
 //! encoder frames out of the hardware, valve and servo commands into it), in order, as
 //! written by the plant and played back by the replay source.
 //!
-//! Format: the 8-byte magic `FLOATBL1`, then records `kind: u8, len: u32 LE, payload`,
-//! where the payload is the `#[repr(C)]` wire type's bytes (every wire type is plain data
-//! with explicit padding, pinned by a size test). The send time `stamp.sent_ns` is zeroed
-//! in the log, so that two lockstep runs of the same scenario and seed give identical
-//! files. Reading checks every kind and length: arbitrary bytes give an error, never a
-//! panic.
+//! Format: the 8-byte magic `FLOATBL2`, then records `kind: u8, len: u32 LE, payload,
+//! crc: u32 LE`, where the payload is the `#[repr(C)]` wire type's bytes (every wire type
+//! is plain data with explicit padding, pinned by a size test) and `crc` the CRC-32 (IEEE)
+//! of kind, length and payload. The send time `stamp.sent_ns` is zeroed in the log, so
+//! that two lockstep runs of the same scenario and seed give identical files. Reading
+//! checks every kind, length and checksum: arbitrary or damaged bytes give an error
+//! naming the record and its offset, never a panic.
 
 use std::io::{Read, Write};
 
 use crate::wire::{EncoderFrame, PsdFrame, ServoCommand, ValveCommand};
 
 /// File magic.
-pub const MAGIC: &[u8; 8] = b"FLOATBL1";
+pub const MAGIC: &[u8; 8] = b"FLOATBL2";
 
 /// One record of the log.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -104,9 +105,18 @@ impl<W: Write> LogWriter<W> {
             Record::Valves(x) => bytes_of(x),
             Record::Servos(x) => bytes_of(x),
         };
-        self.out.write_all(&[r.kind()])?;
-        self.out.write_all(&(payload.len() as u32).to_le_bytes())?;
-        self.out.write_all(payload)
+        let head = {
+            let mut h = [0u8; 5];
+            h[0] = r.kind();
+            h[1..].copy_from_slice(&(payload.len() as u32).to_le_bytes());
+            h
+        };
+        let mut crc = crc32fast::Hasher::new();
+        crc.update(&head);
+        crc.update(payload);
+        self.out.write_all(&head)?;
+        self.out.write_all(payload)?;
+        self.out.write_all(&crc.finalize().to_le_bytes())
     }
 
     /// Flushes the underlying writer.
@@ -157,10 +167,18 @@ pub fn parse(bytes: &[u8]) -> Result<Vec<Record>, LogError> {
         let len =
             u32::from_le_bytes([bytes[i + 1], bytes[i + 2], bytes[i + 3], bytes[i + 4]]) as usize;
         let start = i + 5;
-        if bytes.len() - start < len {
+        if bytes.len() - start < len.saturating_add(4) {
             return Err(corrupt("truncated payload"));
         }
         let p = &bytes[start..start + len];
+        let want = u32::from_le_bytes(
+            bytes[start + len..start + len + 4]
+                .try_into()
+                .unwrap_or_default(),
+        );
+        if crc32fast::hash(&bytes[i..start + len]) != want {
+            return Err(corrupt("checksum mismatch"));
+        }
         let rec = match kind {
             1 => from_bytes::<PsdFrame>(p).map(Record::Psd),
             2 => from_bytes::<EncoderFrame>(p).map(Record::Encoders),
@@ -170,7 +188,7 @@ pub fn parse(bytes: &[u8]) -> Result<Vec<Record>, LogError> {
         }
         .ok_or_else(|| corrupt(&format!("length {len} does not match kind {kind}")))?;
         out.push(rec);
-        i = start + len;
+        i = start + len + 4;
     }
     Ok(out)
 }
@@ -205,6 +223,23 @@ mod tests {
         let back = parse(&v).unwrap();
         p.stamp.sent_ns = 0;
         assert_eq!(back, vec![Record::Psd(p), Record::Valves(c)]);
+    }
+
+    #[test]
+    fn every_damaged_byte_is_found() {
+        let mut v = Vec::new();
+        let mut w = LogWriter::new(&mut v).unwrap();
+        for t in 0..3 {
+            let mut e = EncoderFrame::default();
+            e.stamp.tick = t;
+            w.write(&Record::Encoders(e)).unwrap();
+        }
+        assert_eq!(parse(&v).unwrap().len(), 3);
+        for i in 0..v.len() {
+            let mut d = v.clone();
+            d[i] ^= 0x10;
+            assert!(parse(&d).is_err(), "byte {i} flipped went unnoticed");
+        }
     }
 
     proptest! {

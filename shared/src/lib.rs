@@ -22,5 +22,6 @@ pub mod primitives;
 pub mod psd;
 pub mod rig;
 pub mod scenario;
+pub mod tomlpath;
 pub mod wire;
 pub mod world;

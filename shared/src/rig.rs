@@ -573,8 +573,8 @@ impl RigConfig {
         let file = path.display().to_string();
         let text =
             std::fs::read_to_string(path).map_err(|e| format!("{file}: cannot read: {e}"))?;
-        let mut cfg: RigConfig =
-            toml::from_str(&text).map_err(|e| format!("{file}: {}", e.to_string().trim_end()))?;
+        let mut cfg: RigConfig = toml::from_str(&text)
+            .map_err(|e| format!("{file}: {}", crate::tomlpath::describe(&text, &e)))?;
         cfg.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
         let problems = cfg.validate();
         if !problems.is_empty() {

@@ -358,7 +358,7 @@ impl Scenario {
     pub fn from_str(text: &str, file: &str, default_name: &str) -> Result<Self, ScenarioError> {
         let raw: ScenarioFile = toml::from_str(text).map_err(|e| ScenarioError::Parse {
             file: file.to_string(),
-            msg: e.to_string().trim_end().to_string(),
+            msg: crate::tomlpath::describe(text, &e),
         })?;
         let mut problems = Vec::new();
         validate(&raw, &mut problems);

@@ -1,0 +1,676 @@
+//! The fault-injection suite: real processes over real iceoryx2 services, each case in its
+//! own domain, judged from the plant's ground truth and the run folder.
+//!
+//! - kill -9 of each process at a seeded point of the L assembly: the time from the kill
+//!   to every valve closed and every joint held (from the plant's `actuation.csv`), whether
+//!   the run recovered (restart policy) or stopped safely (stop policy), the records
+//!   complete up to the fault, nothing left behind;
+//! - SIGSTOP of a process for longer than its deadline (realtime clock), then SIGCONT;
+//! - PSD faults injected by the plant: one bulb lost for a second, all bulbs lost for a
+//!   second, an outlier burst;
+//! - SIGTERM of `float up`: the processes stop in order, the actuation last and safe;
+//! - a corrupt replay log and a rig file with each kind of error: exit code 2 before any
+//!   process starts.
+//!
+//! Each case prints its figure (`cargo test --test faults -- --nocapture`).
+
+use std::path::Path;
+use std::time::{Duration, Instant};
+
+use float_tests::{
+    f, float, read_bodies, read_events, repo, signal, summary, tick_log_ticks, TestRig,
+};
+
+const TMP: &str = env!("CARGO_TARGET_TMPDIR");
+/// Control period of the default rig (s).
+const PERIOD: f64 = 0.01;
+
+/// One row of the plant's `actuation.csv`: what the hardware applied in a tick.
+#[derive(Debug, Clone, Copy)]
+struct Act {
+    tick: u64,
+    fresh: bool,
+    safe: bool,
+    open_s: f64,
+    held: bool,
+}
+
+impl Act {
+    /// Every valve closed for the whole tick and the joints held.
+    fn is_safe(&self) -> bool {
+        self.open_s == 0.0 && self.held
+    }
+}
+
+fn actuation(dir: &Path) -> Vec<Act> {
+    let mut rd = csv::Reader::from_path(dir.join("actuation.csv")).unwrap();
+    assert_eq!(
+        rd.headers().unwrap().iter().collect::<Vec<_>>(),
+        [
+            "tick",
+            "t",
+            "cmd_tick",
+            "fresh",
+            "safe",
+            "valves_open_s",
+            "joints_held"
+        ]
+    );
+    rd.records()
+        .map(|r| {
+            let r = r.unwrap();
+            Act {
+                tick: r[0].parse().unwrap(),
+                fresh: &r[3] == "1",
+                safe: &r[4] == "1",
+                open_s: r[5].parse().unwrap(),
+                held: &r[6] == "1",
+            }
+        })
+        .collect()
+}
+
+/// A seeded pick in `lo..hi` (splitmix64).
+fn pick(seed: u64, lo: u64, hi: u64) -> u64 {
+    let mut z = seed.wrapping_add(0x9e37_79b9_7f4a_7c15);
+    z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+    z ^= z >> 31;
+    lo + z % (hi - lo)
+}
+
+/// Ticks the plant has completed (its per-tick timing record).
+fn plant_ticks(dir: &Path) -> u64 {
+    std::fs::metadata(dir.join("timing_plant.bin"))
+        .map(|m| m.len().saturating_sub(8) / 48)
+        .unwrap_or(0)
+}
+
+/// Waits until the plant has completed `tick` ticks; false if float up ended first or
+/// `limit` passed.
+fn wait_for_tick(dir: &Path, tick: u64, child: &mut std::process::Child, limit: Duration) -> bool {
+    let t = Instant::now();
+    while t.elapsed() < limit {
+        if plant_ticks(dir) >= tick {
+            return true;
+        }
+        if matches!(child.try_wait(), Ok(Some(_))) {
+            return false;
+        }
+        std::thread::sleep(Duration::from_micros(500));
+    }
+    false
+}
+
+/// Waits for float up to end; its exit code.
+fn wait_end(child: &mut std::process::Child, limit: Duration) -> Option<i32> {
+    let t = Instant::now();
+    while t.elapsed() < limit {
+        if let Ok(Some(st)) = child.try_wait() {
+            return st.code();
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    panic!("float up did not end within {limit:?}");
+}
+
+/// The ticks of the record are 0, 1, 2, ... without a gap.
+fn assert_contiguous(name: &str, ticks: impl Iterator<Item = u64>) -> u64 {
+    let mut n = 0;
+    for (i, t) in ticks.enumerate() {
+        assert_eq!(t, i as u64, "{name}: tick {i} missing or out of order");
+        n += 1;
+    }
+    n
+}
+
+/// Ticks (from `from` on) until the hardware is safe: valves closed, joints held.
+fn ticks_to_safe(act: &[Act], from: u64) -> Option<u64> {
+    act.iter()
+        .find(|a| a.tick > from && a.is_safe())
+        .map(|a| a.tick - from)
+}
+
+/// The placement error of `W1` in the summary (m), if the run reached it.
+fn placement_mm(s: &toml::Table) -> f64 {
+    f(s, &["placement", "W1", "error_m"]) * 1e3
+}
+
+/// How far the tables' final rates are from the strategy's (summary), as text.
+fn rates_off(s: &toml::Table) -> String {
+    ["MS", "AS"]
+        .iter()
+        .map(|t| {
+            format!(
+                "{t} {:.2} mm/s {:.3} deg/s",
+                f(s, &["final_rates", t, "error_mps"]) * 1e3,
+                f(s, &["final_rates", t, "error_degps"])
+            )
+        })
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
+/// The rig of the fault cases: lockstep, per-tick timing records (they say which tick a
+/// killed process completed last).
+fn lockstep_rig(tag: &str, extra: &str) -> TestRig {
+    TestRig::new(
+        TMP,
+        tag,
+        &format!("clock = \"lockstep\"\nseed = 3\n{extra}\n[timing]\nrecord = true\n"),
+        None,
+    )
+}
+
+/// kill -9 of `name` at a seeded tick of the L assembly; returns what the case prints.
+fn kill_case(name: &str, seed: u64) -> String {
+    let rig = lockstep_rig(&format!("kill-{name}"), "");
+    let at = pick(seed, 300, 9300);
+    let (dir, mut child) = rig.spawn_up("run", &["--max-wall", "300"]);
+    assert!(
+        wait_for_tick(&dir, at, &mut child, Duration::from_secs(120)),
+        "the run did not reach tick {at}: {}",
+        std::fs::read_to_string(rig.dir.join("run.out")).unwrap_or_default()
+    );
+    let pid = rig
+        .pid_of(name)
+        .unwrap_or_else(|| panic!("{name} not running"));
+    signal(pid, "KILL");
+    let killed_at = Instant::now();
+    let code = wait_end(&mut child, Duration::from_secs(180));
+    let out = std::fs::read_to_string(rig.dir.join("run.out")).unwrap_or_default();
+    rig.assert_clean();
+    // float up said who died and how.
+    assert!(
+        out.contains(&format!("{name} died (killed by signal 9)")),
+        "float up did not report the death of {name}:\n{out}"
+    );
+    let s = summary(&dir);
+    // The tick the killed process completed last (the plant's: its actuation record).
+    let act = actuation(&dir);
+    let n_act = assert_contiguous("actuation.csv", act.iter().map(|a| a.tick));
+    let last_tick = if name == "plant" {
+        act.last().map_or(0, |a| a.tick)
+    } else {
+        let t = tick_log_ticks(&dir.join(format!("timing_{name}.bin")));
+        // A restarted process appends: its last tick before the kill is the one before
+        // the first tick that goes back or jumps.
+        let mut last = t[0];
+        for w in t.windows(2) {
+            if w[1] != w[0] + 1 {
+                break;
+            }
+            last = w[1];
+        }
+        last
+    };
+    // Every recorded stream is complete up to the fault: the ground truth has every tick
+    // the plant ran, and no torn line.
+    let (_, bodies) = read_bodies(&dir.join("bodies.csv"));
+    assert_eq!(bodies.len() as u64, n_act, "bodies.csv has every tick");
+    for (i, g) in bodies.iter().enumerate() {
+        assert!(
+            (g[0].1.t - i as f64 * PERIOD).abs() < 1e-9,
+            "bodies.csv: tick {i} at t = {}",
+            g[0].1.t
+        );
+    }
+    let outcome = s["outcome"].as_str().unwrap().to_string();
+    let restarts = f(&s, &["restarts", "count"]);
+    match name {
+        "psd" | "estimator" => {
+            // Restart policy: the run recovers and completes the assembly.
+            assert_eq!(code, Some(0), "{out}");
+            assert_eq!(outcome, "done", "{out}");
+            assert_eq!(restarts, 1.0);
+            let mm = placement_mm(&s);
+            assert!(mm < 3.0, "W1 placed {mm:.2} mm off after the restart");
+            let safe = ticks_to_safe(&act, last_tick);
+            // The estimates have a gap only where the live stream had one (the restart).
+            let (_, est) = float_tests::read_numeric(&dir.join("estimates.csv"));
+            let ticks: Vec<u64> = est.iter().map(|r| r[1] as u64).collect();
+            for w in ticks.windows(2) {
+                assert!(w[1] > w[0], "estimates.csv: tick {} after {}", w[1], w[0]);
+                if w[1] > w[0] + 1 {
+                    assert!(
+                        w[0] + 1 >= last_tick && w[1] <= last_tick + 300,
+                        "estimates.csv: gap {}..{} away from the restart at {last_tick}",
+                        w[0],
+                        w[1]
+                    );
+                }
+            }
+            let events = read_events(&dir.join("events.csv"));
+            let holds = events
+                .iter()
+                .filter(|e| e["event"].starts_with("hold"))
+                .count();
+            format!(
+                "kill -9 {name} at tick {last_tick}: restarted, assembly done, W1 {mm:.2} mm off, \
+                 final rates off strategy by {}; hardware safe {}; supervisor holds {holds}",
+                rates_off(&s),
+                match safe {
+                    Some(k) => format!(
+                        "{k} periods ({:.0} ms) after the kill",
+                        k as f64 * PERIOD * 1e3
+                    ),
+                    None => "never needed (commands resumed within the watchdog)".into(),
+                }
+            )
+        }
+        _ => {
+            // Stop policy: the run stops, the hardware safe first.
+            assert_ne!(code, Some(0), "{out}");
+            assert!(outcome.starts_with("died"), "{outcome}");
+            assert_eq!(restarts, 0.0);
+            if name == "plant" {
+                // The hardware itself is gone: its record ends at the kill.
+                let t = tick_log_ticks(&dir.join("timing_plant.bin"));
+                assert!(act.len() as u64 >= t.len() as u64);
+                return format!(
+                    "kill -9 plant at tick {last_tick}: run stopped ({outcome}), records complete \
+                     to tick {last_tick}, stopped {:.2} s after the kill",
+                    killed_at.elapsed().as_secs_f64()
+                );
+            }
+            let k = ticks_to_safe(&act, last_tick)
+                .unwrap_or_else(|| panic!("the hardware never became safe after the kill"));
+            let watchdog = 2;
+            assert!(
+                k <= watchdog + 1,
+                "valves closed and joints held {k} periods after the kill of {name}"
+            );
+            // And it stayed safe to the end of the record.
+            let tail = act.iter().filter(|a| a.tick >= last_tick + k);
+            assert!(tail.clone().all(Act::is_safe), "safe to the end");
+            assert!(act.last().unwrap().safe || !act.last().unwrap().fresh);
+            format!(
+                "kill -9 {name} at tick {last_tick}: run stopped ({outcome}); valves closed and \
+                 joints held {k} periods ({:.0} ms) after the kill",
+                k as f64 * PERIOD * 1e3
+            )
+        }
+    }
+}
+
+#[test]
+fn kill_9_of_the_plant() {
+    println!("{}", kill_case("plant", 11));
+}
+
+#[test]
+fn kill_9_of_the_psd_acquisition() {
+    println!("{}", kill_case("psd", 12));
+}
+
+#[test]
+fn kill_9_of_the_estimator() {
+    println!("{}", kill_case("estimator", 13));
+}
+
+#[test]
+fn kill_9_of_the_supervisor() {
+    println!("{}", kill_case("supervisor", 14));
+}
+
+#[test]
+fn kill_9_of_the_actuator() {
+    println!("{}", kill_case("actuator", 15));
+}
+
+/// The largest position error (mm) of system `sys` (0 RS, 1 MS, 2 AS) between `t0` and
+/// `t1`, estimate against the plant's ground truth, and the estimator's running counts
+/// of lost and outlying bulbs at the end of the record.
+fn estimate_error(dir: &Path, sys: usize, t0: f64, t1: f64) -> (f64, f64, f64) {
+    let (h, est) = float_tests::read_numeric(&dir.join("estimates.csv"));
+    assert!(h.ends_with(",bulbs_lost,outliers"), "{h}");
+    let (_, truth) = read_bodies(&dir.join("systems.csv"));
+    let name = ["RS", "MS", "AS"][sys];
+    let truth: std::collections::BTreeMap<i64, (f64, f64)> = truth
+        .iter()
+        .map(|g| {
+            let b = g.iter().find(|(n, _)| n == name).unwrap().1;
+            ((b.t / PERIOD).round() as i64, (b.x, b.y))
+        })
+        .collect();
+    let mut worst = 0.0f64;
+    for r in est.iter().filter(|r| r[0] >= t0 && r[0] <= t1) {
+        if let Some((x, y)) = truth.get(&((r[0] / PERIOD).round() as i64)) {
+            let e = (r[3 + 9 * sys] - x).hypot(r[4 + 9 * sys] - y);
+            worst = worst.max(e);
+        }
+    }
+    let last = est.last().unwrap();
+    (worst * 1e3, last[last.len() - 2], last[last.len() - 1])
+}
+
+/// The supervisor's holds: (time of the hold, time of the resume) pairs.
+fn holds(dir: &Path) -> Vec<(f64, f64)> {
+    let mut out = Vec::new();
+    let mut start = None;
+    for e in read_events(&dir.join("events.csv")) {
+        let t: f64 = e["t"].parse().unwrap();
+        if e["event"].starts_with("hold") {
+            start = Some(t);
+        } else if e["event"].starts_with("resume") {
+            out.push((start.take().unwrap_or(f64::NAN), t));
+        }
+    }
+    out
+}
+
+/// An L assembly with PSD faults; returns the run folder after checking it completed.
+fn psd_fault_run(tag: &str, faults: &str) -> std::path::PathBuf {
+    let rig = lockstep_rig(tag, faults);
+    let (dir, out) = rig.up("run");
+    assert!(
+        out.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&out.stderr),
+        std::fs::read_to_string(dir.join("summary.toml")).unwrap_or_default()
+    );
+    assert_eq!(summary(&dir)["outcome"].as_str(), Some("done"));
+    dir
+}
+
+#[test]
+fn psd_dropout_of_one_bulb_for_a_second() {
+    // Bulb 0 of the robot, in the first propulsion (4 s to 25 s).
+    let dir = psd_fault_run(
+        "drop1",
+        "[[fault]]\nkind = \"psd_dropout\"\nat_s = 10.0\nfor_s = 1.0\nbulbs = [0]\n",
+    );
+    let (err, lost, _) = estimate_error(&dir, 0, 10.0, 12.0);
+    let s = summary(&dir);
+    let h = holds(&dir);
+    println!(
+        "one bulb lost 1 s: {lost} readings flagged lost, RS position error at most {err:.2} mm \
+         over the dropout and after, holds {}, assembly done, final rates off by {}",
+        h.len(),
+        rates_off(&s)
+    );
+    assert!(lost >= 100.0, "{lost} lost readings flagged");
+    assert!(err < 5.0, "RS estimate {err:.2} mm off with one bulb");
+}
+
+#[test]
+fn psd_dropout_of_all_bulbs_for_a_second() {
+    let dir = psd_fault_run(
+        "dropall",
+        "[[fault]]\nkind = \"psd_dropout\"\nat_s = 10.0\nfor_s = 1.0\n",
+    );
+    let (err, lost, _) = estimate_error(&dir, 0, 11.0, 13.0);
+    let h = holds(&dir);
+    let hold = h
+        .iter()
+        .find(|(a, _)| *a >= 10.0 && *a < 10.5)
+        .copied()
+        .unwrap_or_else(|| panic!("no hold at the dropout: {h:?}"));
+    // No thrust while holding: from 3 ticks after the hold to the resume.
+    let act = actuation(&dir);
+    let (a, b) = (
+        (hold.0 / PERIOD).round() as u64 + 3,
+        (hold.1 / PERIOD).round() as u64,
+    );
+    let open: f64 = act
+        .iter()
+        .filter(|x| x.tick >= a && x.tick < b)
+        .map(|x| x.open_s)
+        .sum();
+    let s = summary(&dir);
+    println!(
+        "all bulbs lost 1 s: {lost} readings flagged lost; the supervisor held from {:.2} s to \
+         {:.2} s (valve-seconds open meanwhile {open}); RS position error after it at most \
+         {err:.2} mm; assembly done, final rates off by {}",
+        hold.0,
+        hold.1,
+        rates_off(&s)
+    );
+    assert!(lost >= 600.0, "{lost} lost readings flagged");
+    // Held from when the data went stale (`max_age_ms` 100) until the bulbs came back.
+    assert!(hold.1 - hold.0 >= 0.85, "held only {hold:?}");
+    assert_eq!(open, 0.0, "valves opened while holding");
+    assert!(err < 5.0, "RS estimate {err:.2} mm off after the dropout");
+}
+
+#[test]
+fn a_burst_of_psd_outliers() {
+    // Bulb 2 (the material table) seen 3 cm off for 0.3 s.
+    let dir = psd_fault_run(
+        "outlier",
+        "[[fault]]\nkind = \"psd_outlier\"\nat_s = 12.0\nfor_s = 0.3\nbulbs = [2]\noffset_m = [0.03, 0.0]\n",
+    );
+    let (err, _, outliers) = estimate_error(&dir, 1, 12.0, 13.0);
+    let s = summary(&dir);
+    println!(
+        "outlier burst (bulb 2, 3 cm, 0.3 s): {outliers} readings rejected as outliers, MS \
+         position error at most {err:.2} mm meanwhile; assembly done, final rates off by {}",
+        rates_off(&s)
+    );
+    assert!(outliers >= 25.0, "{outliers} outliers flagged");
+    assert!(err < 2.0, "MS estimate {err:.2} mm off during the burst");
+}
+
+#[test]
+fn sigterm_of_float_up_stops_every_process_in_order_the_actuation_last_and_safe() {
+    let rig = lockstep_rig("sigterm", "");
+    let (dir, mut child) = rig.spawn_up("run", &["--max-wall", "300"]);
+    let at = pick(21, 500, 5000);
+    assert!(wait_for_tick(
+        &dir,
+        at,
+        &mut child,
+        Duration::from_secs(120)
+    ));
+    signal(child.id(), "TERM");
+    let code = wait_end(&mut child, Duration::from_secs(60));
+    rig.assert_clean();
+    assert_eq!(code, Some(130), "interrupted");
+    let s = summary(&dir);
+    assert_eq!(s["outcome"].as_str(), Some("interrupted"));
+    let order: Vec<&str> = s["processes"]["stop_order"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    assert_eq!(
+        order,
+        ["supervisor", "estimator", "psd", "actuator", "plant"]
+    );
+    for p in order {
+        let how = s["processes"][p]["exit"].as_str().unwrap();
+        assert_eq!(how, "exit code 0", "{p} stopped by itself on SIGTERM");
+    }
+    // The hardware's last ticks: the supervisor's stream ended, the actuator held safe.
+    let act = actuation(&dir);
+    let last = *act.last().unwrap();
+    let safe_from = act
+        .iter()
+        .rev()
+        .take_while(|a| a.is_safe())
+        .last()
+        .map(|a| a.tick)
+        .unwrap();
+    assert!(last.is_safe() && last.safe, "{last:?}");
+    // Every tick after the supervisor stopped was safe, and the actuator itself said so
+    // (fresh safe commands, not the driver's dead-man) before it stopped.
+    let by_actuator = act
+        .iter()
+        .filter(|a| a.tick >= safe_from && a.fresh && a.safe)
+        .count();
+    assert!(by_actuator >= 1, "the actuator sent no safe command");
+    let actuator_log = std::fs::read_to_string(dir.join("actuator.log")).unwrap();
+    println!(
+        "SIGTERM at tick {at}: stop order supervisor, estimator, psd, actuator, plant; every \
+         exit 0; hardware safe from tick {safe_from} to the end ({} ticks, {by_actuator} of \
+         them on the actuator's own safe command); actuator: {}",
+        last.tick + 1 - safe_from,
+        actuator_log.lines().last().unwrap_or("")
+    );
+}
+
+/// `float up --check` and `float up` on a rig file: exit code 2, the message on stderr,
+/// and nothing started (no run folder).
+fn rejected(rig: &Path, dir: &Path, want: &[&str]) -> String {
+    for args in [vec!["up", "--check"], vec!["up"]] {
+        let run = dir.join("never");
+        let mut a: Vec<&str> = args.clone();
+        a.push(rig.to_str().unwrap());
+        a.extend(["--out", run.to_str().unwrap(), "--quiet"]);
+        if args.len() == 2 {
+            a.truncate(3);
+        }
+        let out = float(&a);
+        let err = String::from_utf8_lossy(&out.stderr).into_owned();
+        assert_eq!(out.status.code(), Some(2), "{a:?}: {err}");
+        for w in want {
+            assert!(err.contains(w), "{a:?}: {w:?} not in {err:?}");
+        }
+        assert!(!run.exists(), "{a:?} started a run");
+        if args.len() == 1 {
+            return err.lines().next().unwrap_or("").to_string();
+        }
+    }
+    unreachable!()
+}
+
+#[test]
+fn every_kind_of_config_error_exits_2_naming_the_file_and_the_field() {
+    let base = lockstep_rig("config", "");
+    let good = std::fs::read_to_string(&base.rig).unwrap();
+    let scenario = std::fs::read_to_string(repo().join("config/l_assembly.toml")).unwrap();
+    let bad_scenario = base.dir.join("bad_scenario.toml");
+    std::fs::write(
+        &bad_scenario,
+        scenario.replacen("part = \"W1\"", "part = \"W9\"", 1),
+    )
+    .unwrap();
+    let file = base.dir.join("bad.toml");
+    let file_s = file.display().to_string();
+    let bad_s = bad_scenario.display().to_string();
+    // (kind, text appended to a good rig file or replacing it, what the message names)
+    let cases: Vec<(&str, String, Vec<&str>)> = vec![
+        (
+            "syntax",
+            format!("seed = = 3\n{good}"),
+            vec![&file_s, "line 1"],
+        ),
+        (
+            "unknown key",
+            format!("{good}\n[plant]\nfriction = 1.0\n"),
+            vec![&file_s, "plant.friction:"],
+        ),
+        (
+            "wrong type",
+            good.replace("seed = 3", "seed = \"three\""),
+            vec![&file_s, "seed:"],
+        ),
+        (
+            "out of range",
+            format!("{good}\n[plant]\ndrag = -1.0\n"),
+            vec![&file_s, "plant.drag"],
+        ),
+        (
+            "non-finite",
+            format!("{good}\n[supervisor]\nwn = nan\n"),
+            vec![&file_s, "supervisor.wn"],
+        ),
+        (
+            "unknown process",
+            format!("{good}\n[processes]\nlogger = {{ policy = \"stop\" }}\n"),
+            vec![&file_s, "processes.logger:"],
+        ),
+        (
+            "unknown policy",
+            format!("{good}\n[processes]\npsd = {{ policy = \"retry\" }}\n"),
+            vec![&file_s, "processes.psd.policy:", "retry"],
+        ),
+        (
+            "unknown bulb",
+            format!(
+                "{good}\n[[fault]]\nkind = \"psd_dropout\"\nat_s = 1.0\nfor_s = 1.0\nbulbs = [7]\n"
+            ),
+            vec![&file_s, "fault[0].bulbs"],
+        ),
+        (
+            "unknown fault kind",
+            format!("{good}\n[[fault]]\nkind = \"psd_glare\"\nat_s = 1.0\nfor_s = 1.0\n"),
+            vec![&file_s, "fault[0].kind:", "psd_glare"],
+        ),
+        (
+            "inconsistent rates",
+            good.replace("seed = 3", "seed = 3\ncontrol_rate_hz = 300.0"),
+            vec![&file_s, "physics_rate_hz"],
+        ),
+        (
+            "unknown workpiece",
+            good.replace(
+                &repo().join("config/l_assembly.toml").display().to_string(),
+                &bad_s,
+            ),
+            vec![&bad_s, "W9"],
+        ),
+        (
+            "missing scenario",
+            good.replace(
+                &repo().join("config/l_assembly.toml").display().to_string(),
+                "/nonexistent/scenario.toml",
+            ),
+            vec!["/nonexistent/scenario.toml"],
+        ),
+    ];
+    for (kind, text, want) in &cases {
+        std::fs::write(&file, text).unwrap();
+        let first = rejected(&file, &base.dir, want);
+        println!("{kind:>20}: exit 2, {first}");
+    }
+    base.assert_clean();
+}
+
+#[test]
+fn a_corrupt_replay_log_exits_2_before_any_process_starts() {
+    // A real log from a short run, then damaged three ways.
+    let base = std::fs::read_to_string(repo().join("config/l_assembly.toml")).unwrap();
+    let cut = base.find("[[step]]").unwrap();
+    let scenario = base[..cut].to_string() + "[[step]]\ndo = \"wait\"\nduration = 0.5\n";
+    let rec = TestRig::new(TMP, "replay-src", "clock = \"lockstep\"", Some(&scenario));
+    let (src, out) = rec.up("src");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let log = std::fs::read(src.join("boundary.bin")).unwrap();
+    assert!(log.len() > 1000);
+    let mut flipped = log.clone();
+    for i in (log.len() / 3..log.len() / 3 + 64).step_by(7) {
+        flipped[i] ^= 0xa5;
+    }
+    let mut bad_magic = log.clone();
+    bad_magic[0] ^= 0xff;
+    let cases = [
+        ("bytes flipped", flipped),
+        ("bad magic", bad_magic),
+        ("truncated", log[..log.len() / 2 + 5].to_vec()),
+        ("empty", Vec::new()),
+    ];
+    for (kind, bytes) in cases {
+        let p = rec.dir.join(format!("{}.bin", kind.replace(' ', "_")));
+        std::fs::write(&p, &bytes).unwrap();
+        let rig = TestRig::new(
+            TMP,
+            &format!("replay-{}", kind.replace(' ', "-")),
+            &format!(
+                "[boundary]\nsource = \"replay\"\nlog = {:?}\n",
+                p.display().to_string()
+            ),
+            Some(&scenario),
+        );
+        let first = rejected(&rig.rig, &rig.dir, &[&p.display().to_string()]);
+        println!("{kind:>14}: exit 2, {first}");
+        rig.assert_clean();
+    }
+}
