@@ -18,7 +18,8 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use float_tests::{
-    f, float, read_bodies, read_events, repo, signal, summary, tick_log_ticks, TestRig,
+    f, float, read_bodies, read_events, repo, signal, summary, tick_log_starts, tick_log_ticks,
+    TestRig,
 };
 
 const TMP: &str = env!("CARGO_TARGET_TMPDIR");
@@ -673,4 +674,85 @@ fn a_corrupt_replay_log_exits_2_before_any_process_starts() {
         println!("{kind:>14}: exit 2, {first}");
         rig.assert_clean();
     }
+}
+
+/// SIGSTOP of `name` for 0.5 s (50 control periods; its deadline is one) during the first
+/// propulsion of a realtime run, then SIGCONT; returns what the case prints.
+fn freeze_case(name: &str) -> String {
+    let rig = TestRig::new(
+        TMP,
+        &format!("freeze-{name}"),
+        "clock = \"realtime\"\nseed = 5\n[timing]\nrecord = true\n",
+        None,
+    );
+    let (dir, mut child) = rig.spawn_up("run", &["--max-wall", "10"]);
+    // 6 s in: the robot flies its first propulsion (4 s to 25 s).
+    assert!(wait_for_tick(
+        &dir,
+        600,
+        &mut child,
+        Duration::from_secs(60)
+    ));
+    let pid = rig.pid_of(name).unwrap();
+    signal(pid, "STOP");
+    std::thread::sleep(Duration::from_millis(500));
+    signal(pid, "CONT");
+    let code = wait_end(&mut child, Duration::from_secs(60));
+    rig.assert_clean();
+    let s = summary(&dir);
+    assert_eq!(s["outcome"].as_str(), Some("timed_out"), "code {code:?}");
+    // The freeze on the frozen process's own clock: the record after which it did not run
+    // for more than 0.3 s.
+    let starts = tick_log_starts(&dir.join(format!("timing_{name}.bin")));
+    let i = starts
+        .windows(2)
+        .position(|w| w[1].1.saturating_sub(w[0].1) > 300_000_000)
+        .unwrap_or_else(|| panic!("no freeze in the record of {name}"));
+    let (frozen_after, thawed) = (starts[i].0, starts[i + 1].0);
+    let act = actuation(&dir);
+    let k = ticks_to_safe(&act, frozen_after)
+        .unwrap_or_else(|| panic!("never safe after the freeze of {name}"));
+    assert!(
+        k <= 3,
+        "valves closed and joints held {k} periods after {name} froze"
+    );
+    // Safe until the stream resumed, and it did resume after the thaw.
+    let resumed = act
+        .iter()
+        .find(|a| a.tick > frozen_after + k && a.fresh && !a.safe)
+        .map(|a| a.tick)
+        .unwrap_or_else(|| panic!("the actuation never resumed after the freeze of {name}"));
+    assert!(
+        act.iter()
+            .filter(|a| a.tick >= frozen_after + k && a.tick < resumed)
+            .all(Act::is_safe),
+        "not safe throughout the freeze"
+    );
+    assert!(
+        resumed >= thawed.min(frozen_after + 40),
+        "resumed at {resumed} while frozen"
+    );
+    format!(
+        "SIGSTOP {name} for 0.5 s at tick {frozen_after} (realtime): valves closed and joints \
+         held {k} periods ({:.0} ms) later, safe until the actuation resumed at tick {resumed} \
+         ({} ticks after the freeze began; the plant missed {} deadlines in the run)",
+        k as f64 * PERIOD * 1e3,
+        resumed - frozen_after,
+        f(&s, &["processes", "plant", "missed_deadlines"])
+    )
+}
+
+#[test]
+fn sigstop_of_the_supervisor_for_longer_than_its_deadline() {
+    println!("{}", freeze_case("supervisor"));
+}
+
+#[test]
+fn sigstop_of_the_estimator_for_longer_than_its_deadline() {
+    println!("{}", freeze_case("estimator"));
+}
+
+#[test]
+fn sigstop_of_the_actuator_for_longer_than_its_deadline() {
+    println!("{}", freeze_case("actuator"));
 }

@@ -302,12 +302,18 @@ pub fn f(t: &toml::Table, path: &[&str]) -> f64 {
 /// The ticks of a tick log (`timing_<process>.bin`: 8 bytes of magic, then 48-byte
 /// records whose first field is the tick), complete records only.
 pub fn tick_log_ticks(path: &Path) -> Vec<u64> {
+    tick_log_starts(path).into_iter().map(|(t, _)| t).collect()
+}
+
+/// The (tick, start time on the monotonic clock in ns) of each record of a tick log.
+pub fn tick_log_starts(path: &Path) -> Vec<(u64, u64)> {
     let b = std::fs::read(path).unwrap_or_default();
     if b.len() < 8 {
         return Vec::new();
     }
+    let u = |c: &[u8], i: usize| u64::from_le_bytes(c[8 * i..8 * i + 8].try_into().unwrap());
     b[8..]
         .chunks_exact(48)
-        .map(|c| u64::from_le_bytes(c[..8].try_into().unwrap()))
+        .map(|c| (u(c, 0), u(c, 2)))
         .collect()
 }

@@ -348,12 +348,17 @@ pub fn read(path: &Path) -> Result<Calibration, CalibrateError> {
         path: path.to_path_buf(),
         msg: format!("cannot read: {e}"),
     })?;
+    parse(&text, path)
+}
+
+/// Parses and checks calibration text; `path` names it in messages.
+pub fn parse(text: &str, path: &Path) -> Result<Calibration, CalibrateError> {
     let invalid = |msg: String| CalibrateError::Invalid {
         path: path.to_path_buf(),
         msg,
     };
     let cal: Calibration =
-        toml::from_str(&text).map_err(|e| invalid(float_shared::tomlpath::describe(&text, &e)))?;
+        toml::from_str(text).map_err(|e| invalid(float_shared::tomlpath::describe(text, &e)))?;
     for (name, c) in [("cx", &cal.cx), ("cy", &cal.cy)] {
         if let Some(i) = c.iter().position(|v| !v.is_finite()) {
             return Err(invalid(format!(
@@ -385,6 +390,34 @@ pub fn read(path: &Path) -> Result<Calibration, CalibrateError> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use proptest::prelude::*;
+
+    const SHIPPED: &str = include_str!("../../config/psd_calibration.toml");
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
+
+        /// Untrusted input: arbitrary text and edits of the shipped file give a valid
+        /// calibration or an error naming the file, never a panic.
+        #[test]
+        fn calibration_files_never_panic(
+            text in "\\PC{0,300}",
+            cuts in proptest::collection::vec((0usize..SHIPPED.len(), 0usize..30, "\\PC{0,10}"), 1..4)
+        ) {
+            let _ = parse(&text, Path::new("fuzz.toml"));
+            let mut s = SHIPPED.to_string();
+            for (at, len, with) in cuts {
+                let mut a = at.min(s.len());
+                while !s.is_char_boundary(a) { a -= 1; }
+                let mut b = (a + len).min(s.len());
+                while !s.is_char_boundary(b) { b -= 1; }
+                s.replace_range(a..b, &with);
+            }
+            if let Err(e) = parse(&s, Path::new("edited.toml")) {
+                prop_assert!(e.to_string().contains("edited.toml"), "{}", e);
+            }
+        }
+    }
 
     fn granite() -> Granite {
         Granite {
