@@ -165,10 +165,10 @@ fn lockstep_rig(tag: &str, extra: &str) -> TestRig {
     )
 }
 
-/// kill -9 of `name` at a seeded tick of the L assembly; returns what the case prints.
-fn kill_case(name: &str, seed: u64) -> String {
-    let rig = lockstep_rig(&format!("kill-{name}"), "");
-    let at = pick(seed, 300, 9300);
+/// kill -9 of `name` once the plant has done `at` ticks of the L assembly; returns what
+/// the case prints.
+fn kill_case(name: &str, tag: &str, at: u64) -> String {
+    let rig = lockstep_rig(&format!("kill-{tag}"), "");
     let (dir, mut child) = rig.spawn_up("run", &["--max-wall", "300"]);
     assert!(
         wait_for_tick(&dir, at, &mut child, Duration::from_secs(120)),
@@ -298,27 +298,39 @@ fn kill_case(name: &str, seed: u64) -> String {
 
 #[test]
 fn kill_9_of_the_plant() {
-    println!("{}", kill_case("plant", 11));
+    println!("{}", kill_case("plant", "plant", pick(11, 300, 9300)));
 }
 
 #[test]
 fn kill_9_of_the_psd_acquisition() {
-    println!("{}", kill_case("psd", 12));
+    println!("{}", kill_case("psd", "psd", pick(12, 300, 9300)));
 }
 
 #[test]
 fn kill_9_of_the_estimator() {
-    println!("{}", kill_case("estimator", 13));
+    println!(
+        "{}",
+        kill_case("estimator", "estimator", pick(13, 300, 9300))
+    );
+}
+
+#[test]
+fn kill_9_of_the_estimator_while_docked() {
+    // Docked with the material table from 24.2 s to the pickup at 25.5 s.
+    println!("{}", kill_case("estimator", "docked-estimator", 2450));
 }
 
 #[test]
 fn kill_9_of_the_supervisor() {
-    println!("{}", kill_case("supervisor", 14));
+    println!(
+        "{}",
+        kill_case("supervisor", "supervisor", pick(14, 300, 9300))
+    );
 }
 
 #[test]
 fn kill_9_of_the_actuator() {
-    println!("{}", kill_case("actuator", 15));
+    println!("{}", kill_case("actuator", "actuator", pick(15, 300, 9300)));
 }
 
 /// The largest position error (mm) of system `sys` (0 RS, 1 MS, 2 AS) between `t0` and

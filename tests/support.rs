@@ -257,7 +257,7 @@ impl TestRig {
             .map(|d| {
                 d.flatten()
                     .map(|e| e.file_name().to_string_lossy().into_owned())
-                    .filter(|n| n.starts_with(&self.domain) && !n.ends_with(".global_mgmt"))
+                    .filter(|n| ours(n, &self.domain) && !n.ends_with(".global_mgmt"))
                     .collect()
             })
             .unwrap_or_default();
@@ -270,6 +270,14 @@ impl TestRig {
             .collect();
         assert!(alive.is_empty(), "processes left behind: {alive:?}");
     }
+}
+
+/// Whether the shared-memory file `name` belongs to `domain`: the domain, then the 40 hex
+/// digits of iceoryx2's hash (not another domain that merely starts with this one).
+fn ours(name: &str, domain: &str) -> bool {
+    name.strip_prefix(domain).is_some_and(|rest| {
+        rest.len() > 40 && rest.as_bytes()[..40].iter().all(u8::is_ascii_hexdigit)
+    })
 }
 
 /// Sends signal `sig` (`KILL`, `STOP`, ...) to `pid` with kill(1).

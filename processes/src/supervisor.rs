@@ -110,6 +110,8 @@ pub struct Supervisor {
     holding: bool,
     /// When the current hold began.
     hold_since: Option<f64>,
+    /// Estimates rejected for a non-finite number.
+    rejected: u64,
     /// The last tracking error of `X_RS` (plan minus estimate), for studies.
     pub tracking_error: [f64; 3],
     /// Integral of the tracking error (m s, rad s), reset at each step.
@@ -165,6 +167,7 @@ impl Supervisor {
             progress: 0.0,
             holding: false,
             hold_since: None,
+            rejected: 0,
             tracking_error: [0.0; 3],
             integral: [0.0; 3],
             last_track: None,
@@ -192,6 +195,11 @@ impl Supervisor {
     /// Takes the log lines written since the last call.
     pub fn take_log(&mut self) -> Vec<LogLine> {
         std::mem::take(&mut self.log)
+    }
+
+    /// Estimates rejected so far for a non-finite number (each made it hold).
+    pub fn rejected(&self) -> u64 {
+        self.rejected
     }
 
     /// The current status.
@@ -323,7 +331,20 @@ impl Supervisor {
         let t = est.stamp.tick_ns as f64 * 1e-9;
         let tick = est.stamp.tick;
         self.nozzles = [0.0; 8];
-        let stale = est.valid & 7 != 7;
+        // A sample with a non-finite number is rejected (counted): hold as if stale.
+        let finite = est
+            .x
+            .iter()
+            .chain(est.xd.iter())
+            .flatten()
+            .chain(est.var.iter().flatten())
+            .chain(est.q.iter())
+            .chain(est.qd.iter())
+            .all(|v| v.is_finite());
+        if !finite {
+            self.rejected += 1;
+        }
+        let stale = est.valid & 7 != 7 || !finite;
         let sigma = (0..3)
             .map(|i| est.var[i][0].max(est.var[i][1]).sqrt())
             .fold(0.0, f64::max);
@@ -846,5 +867,100 @@ impl Supervisor {
             }
             None => [0.0; 8],
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use float_shared::wire::Stamp;
+
+    fn scenario() -> Scenario {
+        let p = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/l_assembly.toml");
+        Scenario::from_file(&p).unwrap()
+    }
+
+    /// The estimate of the scenario's initial state at tick `tick` (the robot at rest, as
+    /// it is while the joints are held), with position and rate sigmas `s`, `sv`.
+    fn estimate(sc: &Scenario, tick: u64, s: f64, sv: f64) -> Estimate {
+        let w = World::initial(sc);
+        let sys = w.systems(&sc.model);
+        let mut e = Estimate {
+            stamp: Stamp {
+                tick,
+                tick_ns: tick * 10_000_000,
+                sent_ns: 0,
+            },
+            valid: 7,
+            q: w.robot.q,
+            ..Estimate::default()
+        };
+        for (i, st) in [sys.rs, sys.ms, sys.as_].iter().enumerate() {
+            e.x[i] = [st.com.x, st.com.y, st.theta];
+            e.xd[i] = [st.v.x, st.v.y, st.omega];
+            e.var[i] = [s * s, s * s, 1e-8, sv * sv, sv * sv, 1e-8];
+        }
+        e
+    }
+
+    #[test]
+    fn a_hold_pauses_the_self_motion_and_it_resumes_where_it_stopped() {
+        let sc = scenario();
+        let mut sup = Supervisor::new(&sc, &SupervisorConfig::default(), 0.3);
+        let enc = EncoderFrame::default();
+        let mut path = Vec::new();
+        // 1 s of motion, a hold of 2 s (position sigma 5 cm), then 1 s more.
+        for tick in 0..400u64 {
+            let held = (100..300).contains(&tick);
+            let est = estimate(&sc, tick, if held { 0.05 } else { 1e-4 }, 1e-4);
+            let c = sup.update(&est, &enc);
+            if held {
+                assert_eq!(c.active, 0, "tick {tick}: active while holding");
+                assert!(c.nozzle_n.iter().all(|&n| n == 0.0));
+                assert_eq!(sup.status().state, 1);
+            } else {
+                path.push(c.q_set);
+            }
+        }
+        // The setpoints after the hold continue from the last before it: no jump of the
+        // 2 s that passed (one tick's step at most).
+        let (before, after) = (path[99], path[100]);
+        let step = before
+            .iter()
+            .zip(path[98].iter())
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        let jump = before
+            .iter()
+            .zip(after.iter())
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0, f64::max);
+        assert!(step > 0.0, "the joints moved before the hold");
+        assert!(
+            jump <= 1.5 * step,
+            "jump {jump} after the hold, step {step}"
+        );
+        let log: Vec<String> = sup.take_log().into_iter().map(|l| l.event).collect();
+        assert!(log.iter().any(|e| e == "resume after 2.00 s"), "{log:?}");
+    }
+
+    #[test]
+    fn non_finite_or_uncertain_rates_make_it_hold_and_are_counted() {
+        let sc = scenario();
+        let mut sup = Supervisor::new(&sc, &SupervisorConfig::default(), 0.3);
+        let enc = EncoderFrame::default();
+        let mut est = estimate(&sc, 0, 1e-4, 1e-4);
+        est.xd[1][0] = f64::NAN;
+        assert_eq!(sup.update(&est, &enc).active, 0);
+        assert_eq!(sup.rejected(), 1);
+        // Rates known only to 1 cm/s: too uncertain.
+        let est = estimate(&sc, 1, 1e-4, 0.01);
+        assert_eq!(sup.update(&est, &enc).active, 0);
+        let est = estimate(&sc, 2, 1e-4, 1e-4);
+        assert_eq!(sup.update(&est, &enc).active, 1);
+        assert_eq!(sup.rejected(), 1);
+        // The last command ends the stream.
+        let last = sup.final_command();
+        assert_eq!((last.active, last.end), (0, 1));
     }
 }

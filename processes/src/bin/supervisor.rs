@@ -108,6 +108,7 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
             }
             let h = &mut health.health;
             h.cycles += 1;
+            h.rejected = sup.rejected();
             h.stamp = est.stamp;
             h.compute_ns = ipc::now_ns() - t0;
             h.state = health_state::RUNNING;
