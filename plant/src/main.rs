@@ -236,11 +236,6 @@ fn tick_loop(
         trs.stamp.tick_ns = tick_ns;
         trs.stamp.sent_ns = sent;
         truth_pub.send(trs)?;
-        if let Some(r) = rec.as_deref_mut() {
-            r.log.write(&Record::Encoders(e))?;
-            r.log.write(&Record::Psd(p))?;
-            r.truth(sim, &tr)?;
-        }
         // The actuation for this tick.
         let deadline = Instant::now()
             + match rig.clock {
@@ -298,7 +293,12 @@ fn tick_loop(
             };
             servos.hold = 1;
         }
+        // The records of this tick, written while nothing waits on the plant (after the
+        // actuation came), so the frames' subscribers run first on a shared core.
         if let Some(r) = rec.as_deref_mut() {
+            r.log.write(&Record::Encoders(e))?;
+            r.log.write(&Record::Psd(p))?;
+            r.truth(sim, &tr)?;
             r.log.write(&Record::Servos(servos))?;
             r.log.write(&Record::Valves(valves))?;
         }

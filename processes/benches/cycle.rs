@@ -59,6 +59,8 @@ struct Tick {
     servos: ServoCommand,
     /// RK4 steps per physics step the plant used in this tick.
     n_int: usize,
+    /// The supervisor re-planned after this tick's command.
+    replanned: bool,
 }
 
 /// The processes of the loop, without the plant.
@@ -89,6 +91,7 @@ impl Chain {
         self.est.set_encoders(enc);
         let e = self.est.update(&bulbs);
         let cmd = self.sup.update(&e, enc);
+        self.sup.after_command();
         self.last_status = Some(self.sup.status());
         self.act.on_command(&cmd, enc.stamp.tick);
         let (v, s) = self.act.cycle(enc.stamp);
@@ -199,7 +202,10 @@ impl Setup {
             ch.est.set_encoders(&enc);
             let e = ch.est.update(&bulbs);
             let t0 = Instant::now();
+            let replans = ch.sup.replans();
             let cmd = ch.sup.update(&e, &enc);
+            ch.sup.after_command();
+            let replanned = ch.sup.replans() != replans;
             sup_ns.push(t0.elapsed().as_nanos() as u64);
             let status = ch.sup.status();
             ch.last_status = Some(status);
@@ -221,6 +227,7 @@ impl Setup {
                 valves,
                 servos,
                 n_int,
+                replanned,
             });
             // The window ends when the docking arm goes down.
             if !snaps.is_empty() && cmd.prismatic.iter().any(|&p| p != 0) {
@@ -235,12 +242,7 @@ impl Setup {
         );
         let (a, sim, acq, est, act) = snaps.pop().expect("the run reaches the first PDK");
         let b = b.expect("the first PDK propulsion ends");
-        // In a propulsion the supervisor's progress is 0 exactly at the ticks that plan
-        // (the plan's propulsion starts at the tick's time); else it grows.
-        let replan: Vec<bool> = ticks[a..b]
-            .iter()
-            .map(|t| t.status.progress == 0.0)
-            .collect();
+        let replan: Vec<bool> = ticks[a..b].iter().map(|t| t.replanned).collect();
         let n_re = replan.iter().filter(|&&r| r).count();
         assert!(n_re > 0, "no re-planning tick in the window");
         let typical_ns: Vec<u64> = (a..b)
@@ -303,6 +305,7 @@ impl Setup {
         let mut sup = Supervisor::new(&self.sc, &self.rig.supervisor, self.rig.plant.prismatic_s);
         for t in &self.ticks[..self.a] {
             sup.update(&t.est, &t.enc);
+            sup.after_command();
             sup.take_log();
         }
         sup
@@ -338,6 +341,7 @@ impl Setup {
         let mut lp = self.closed_loop();
         for t in self.window() {
             assert_eq!(sup.update(&t.est, &t.enc), t.cmd, "supervisor replay");
+            sup.after_command();
             sup.take_log();
             let out = (t.cmd, t.valves, t.servos);
             assert_eq!(ch.tick(&t.psd, &t.enc), out, "processes replay");
@@ -411,12 +415,18 @@ fn benches(c: &mut Criterion) {
     });
     g.bench_function("supervisor_typical", |b| {
         replay(b, n, &typical, &|| s.supervisor(), |sup, k| {
-            sup.update(&w[k].est, &w[k].enc)
+            let c = sup.update(&w[k].est, &w[k].enc);
+            sup.after_command();
+            c
         })
     });
     g.bench_function("supervisor_replan", |b| {
+        // The cycle that re-plans: its command, then the re-plan after it (off the
+        // latency path in the process, but on the same CPU).
         replay(b, n, &replan, &|| s.supervisor(), |sup, k| {
-            sup.update(&w[k].est, &w[k].enc)
+            let c = sup.update(&w[k].est, &w[k].enc);
+            sup.after_command();
+            c
         })
     });
     g.bench_function("actuator_step", |b| {

@@ -74,6 +74,9 @@ pub struct BenchOptions {
     pub out: Option<PathBuf>,
     /// Skip the lockstep run.
     pub skip_lockstep: bool,
+    /// SCHED_FIFO priority (with mlockall) of every process and baseline peer; default
+    /// the rig's `[timing] fifo_priority`.
+    pub fifo: Option<u8>,
 }
 
 /// A checked bench: the derived rig files' contents and what they resolve to.
@@ -160,6 +163,7 @@ pub fn prepare(opts: &BenchOptions) -> Result<Prepared, String> {
         );
     }
     let wait = opts.wait.unwrap_or(rig.timing.wait);
+    let fifo = opts.fifo.unwrap_or(rig.timing.fifo_priority);
     let placement_value = match &opts.placement {
         Some(p) => toml::Value::String(p.clone()),
         None => match &rig.timing.placement {
@@ -182,6 +186,14 @@ pub fn prepare(opts: &BenchOptions) -> Result<Prepared, String> {
         );
         t.insert("placement".into(), placement_value.clone());
         t.insert("record".into(), toml::Value::Boolean(record));
+        t.insert(
+            "fifo_priority".into(),
+            toml::Value::Integer(i64::from(fifo)),
+        );
+        t.insert(
+            "lock_memory".into(),
+            toml::Value::Boolean(fifo > 0 || rig.timing.lock_memory),
+        );
         toml::Value::Table(t)
     };
     let mut realtime = base.clone();
@@ -777,6 +789,8 @@ fn baseline(
             &pr.spin_us.to_string(),
             "--cpu",
             &cpu(c),
+            "--fifo",
+            &pr.rig.timing.fifo_priority.to_string(),
         ]
         .iter()
         .map(|s| s.to_string())
@@ -830,17 +844,6 @@ fn baseline(
 }
 
 // ------------------------------------------------------------------ the plot
-
-/// Registers the embedded DejaVu font of [`crate::plot`] (its registration is private;
-/// `plot::plot` registers it before it reads anything, so it is called on an empty
-/// folder and its error about the missing files is expected).
-fn register_font() -> Result<()> {
-    let tmp = std::env::temp_dir().join(format!("float-bench-font-{}", std::process::id()));
-    std::fs::create_dir_all(&tmp)?;
-    let _ = crate::plot::plot(&tmp);
-    let _ = std::fs::remove_dir_all(&tmp);
-    Ok(())
-}
 
 const FONT: &str = "sans-serif";
 
@@ -1056,6 +1059,12 @@ pub fn run(pr: &Prepared) -> Result<PathBuf> {
         },
         placement
     );
+    if pr.rig.timing.fifo_priority > 0 {
+        println!(
+            "  SCHED_FIFO priority {} with mlockall for every process and baseline peer",
+            pr.rig.timing.fifo_priority
+        );
+    }
     println!(
         "  rig {} s, baselines {} s each ({}), lockstep L assembly{}; folder {}",
         o.duration,
@@ -1451,7 +1460,7 @@ pub fn run(pr: &Prepared) -> Result<PathBuf> {
     }
     std::fs::write(dir.join("bench.toml"), bt)?;
 
-    register_font()?;
+    crate::plot::register_font()?;
     let mut plotted: Vec<(String, &Series, bool)> = vec![("end to end".into(), e2e, false)];
     for (i, h) in HOPS.iter().enumerate() {
         plotted.push((

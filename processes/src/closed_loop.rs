@@ -71,6 +71,7 @@ pub fn run(
         est.set_encoders(&enc);
         let e = est.update(&bulbs);
         let cmd = sup.update(&e, &enc);
+        sup.after_command();
         last_status = Some(sup.status());
         act.on_command(&cmd, enc.stamp.tick);
         let (v, s) = act.cycle(enc.stamp);

@@ -101,8 +101,8 @@ pub fn plot(dir: &Path) -> Result<Vec<PathBuf>> {
     Ok(written)
 }
 
-/// Registers the embedded font once per process.
-fn register_font() -> Result<()> {
+/// Registers the embedded font once per process (every plot of the crate uses it).
+pub(crate) fn register_font() -> Result<()> {
     static REGISTERED: OnceLock<bool> = OnceLock::new();
     let ok = *REGISTERED.get_or_init(|| {
         plotters::style::register_font(FONT, FontStyle::Normal, FONT_BYTES).is_ok()

@@ -112,6 +112,11 @@ pub struct Supervisor {
     hold_since: Option<f64>,
     /// Estimates rejected for a non-finite number.
     rejected: u64,
+    /// A re-plan asked for in this cycle, done by [`Supervisor::after_command`] once the
+    /// command is out: `(t, estimate, t1, dock)`.
+    deferred: Option<(f64, Estimate, f64, Option<DockPlan>)>,
+    /// Propulsion re-plans done.
+    replans: u64,
     /// The last tracking error of `X_RS` (plan minus estimate), for studies.
     pub tracking_error: [f64; 3],
     /// Integral of the tracking error (m s, rad s), reset at each step.
@@ -168,6 +173,8 @@ impl Supervisor {
             holding: false,
             hold_since: None,
             rejected: 0,
+            deferred: None,
+            replans: 0,
             tracking_error: [0.0; 3],
             integral: [0.0; 3],
             last_track: None,
@@ -195,6 +202,11 @@ impl Supervisor {
     /// Takes the log lines written since the last call.
     pub fn take_log(&mut self) -> Vec<LogLine> {
         std::mem::take(&mut self.log)
+    }
+
+    /// Propulsion re-plans run so far (by [`Supervisor::after_command`]).
+    pub fn replans(&self) -> u64 {
+        self.replans
     }
 
     /// Estimates rejected so far for a non-finite number (each made it hold).
@@ -432,7 +444,19 @@ impl Supervisor {
         }
         if let Phase::Propel { t1, dock, .. } = self.phase.clone() {
             if t1 - t > 1.0 {
-                self.replan_propulsion(t, est, t1, dock);
+                self.deferred = Some((t, *est, t1, dock));
+            }
+        }
+    }
+
+    /// The work of this cycle that can wait until its command is out: a propulsion's
+    /// re-plan (about 1 ms, once a second) runs here, off the latency path; its plan is
+    /// tracked from the next cycle on. Call it after publishing the command of
+    /// [`Supervisor::update`].
+    pub fn after_command(&mut self) {
+        if let Some((t, est, t1, dock)) = self.deferred.take() {
+            if matches!(self.phase, Phase::Propel { .. }) {
+                self.replan_propulsion(t, &est, t1, dock);
             }
         }
     }
@@ -447,6 +471,7 @@ impl Supervisor {
             }
             _ => {}
         }
+        self.replans += 1;
         match self.plan_step(est, t, &step) {
             Ok(p) => {
                 if let Some(d) = &dock {
@@ -767,7 +792,7 @@ impl Supervisor {
         // Re-plan the rest of the propulsion from the estimate while there is time.
         let mut next = next_replan;
         if t >= next_replan && t1 - t > 4.0 {
-            self.replan_propulsion(t, est, t1, dock.clone());
+            self.deferred = Some((t, *est, t1, dock.clone()));
             next = t + 1.0;
         }
         if let Phase::Propel { next_replan, .. } = &mut self.phase {

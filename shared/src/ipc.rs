@@ -98,6 +98,13 @@ impl RigNode {
         if let Some(c) = cpu {
             pin_to_cpu(c).map_err(|e| err(format!("pin {process} to CPU {c}"), e))?;
         }
+        if rig.timing.lock_memory {
+            lock_memory().map_err(|e| err(format!("mlockall for {process}"), e))?;
+        }
+        if rig.timing.fifo_priority > 0 {
+            let p = rig.timing.fifo_priority;
+            set_fifo(p).map_err(|e| err(format!("SCHED_FIFO {p} for {process}"), e))?;
+        }
         Ok(Self::new(&rig.domain, process)?.with_wait(rig.timing.wait, rig.timing.hybrid_spin()))
     }
 
@@ -548,6 +555,45 @@ pub fn allowed_cpus() -> Vec<usize> {
     (0..1024)
         .filter(|c| set.0[c / 64] & (1u64 << (c % 64)) != 0)
         .collect()
+}
+
+/// Puts the calling thread under `SCHED_FIFO` at `priority` (1-99); threads it starts
+/// later inherit it.
+pub fn set_fifo(priority: u8) -> Result<(), String> {
+    #[repr(C)]
+    struct SchedParam {
+        priority: i32,
+    }
+    extern "C" {
+        fn sched_setscheduler(pid: i32, policy: i32, param: *const SchedParam) -> i32;
+    }
+    const SCHED_FIFO: i32 = 1;
+    let param = SchedParam {
+        priority: i32::from(priority),
+    };
+    // SAFETY: sched_setscheduler reads the valid parameter it is given.
+    let r = unsafe { sched_setscheduler(0, SCHED_FIFO, &param) };
+    if r == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error().to_string())
+    }
+}
+
+/// Locks the process's current and future memory in RAM (`mlockall`).
+pub fn lock_memory() -> Result<(), String> {
+    extern "C" {
+        fn mlockall(flags: i32) -> i32;
+    }
+    const MCL_CURRENT: i32 = 1;
+    const MCL_FUTURE: i32 = 2;
+    // SAFETY: mlockall takes flags only.
+    let r = unsafe { mlockall(MCL_CURRENT | MCL_FUTURE) };
+    if r == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error().to_string())
+    }
 }
 
 /// Pins the calling thread to `cpu` (threads it starts later inherit it).

@@ -481,6 +481,16 @@ pub struct TimingConfig {
     /// receive, send and compute times) for `float bench`. Default false.
     #[serde(default)]
     pub record: bool,
+    /// Real-time scheduling: `SCHED_FIFO` at this priority (1-99) for every process; 0
+    /// keeps the normal scheduler. Needs root or `CAP_SYS_NICE`; a process that cannot
+    /// get it fails to start. Not with `wait = "spin"` (a spinning FIFO process starves
+    /// its core). Default 0.
+    #[serde(default)]
+    pub fifo_priority: u8,
+    /// Lock every process's memory (`mlockall`), so no page fault stalls a cycle.
+    /// Default false.
+    #[serde(default)]
+    pub lock_memory: bool,
 }
 
 impl Default for TimingConfig {
@@ -490,6 +500,8 @@ impl Default for TimingConfig {
             hybrid_spin_us: d_hybrid_spin_us(),
             placement: Placement::default(),
             record: false,
+            fifo_priority: 0,
+            lock_memory: false,
         }
     }
 }
@@ -737,6 +749,19 @@ impl RigConfig {
                 "timing.hybrid_spin_us: must be within 0..1000000 (got {})",
                 t.hybrid_spin_us
             ));
+        }
+        if t.fifo_priority > 99 {
+            out.push(format!(
+                "timing.fifo_priority: must be within 0..99 (got {})",
+                t.fifo_priority
+            ));
+        }
+        if t.fifo_priority > 0 && t.wait == WaitMode::Spin {
+            out.push(
+                "timing.fifo_priority: a spinning process under SCHED_FIFO starves its core; \
+                 use wait = \"event\" or \"hybrid\""
+                    .into(),
+            );
         }
         if let Err(e) = t.placement.resolve(&crate::ipc::allowed_cpus()) {
             out.push(format!("timing.placement: {e}"));

@@ -5,6 +5,7 @@
 //! ```text
 //! bench_peer --role send|recv --transport iox|uds --out FILE [--domain D] [--socket PATH]
 //!            [--rate HZ] [--count N] [--wait event|spin|hybrid] [--spin-us US] [--cpu N]
+//!            [--fifo PRIO]
 //! ```
 //!
 //! `iox` goes through the rig's own [`float_shared::ipc`] `Pub`/`Sub` (service
@@ -40,13 +41,15 @@ struct Args {
     wait: WaitMode,
     spin: Duration,
     cpu: Option<usize>,
+    /// SCHED_FIFO priority and mlockall, as the rig's `[timing]` (0: off).
+    fifo: u8,
 }
 
 fn usage(msg: &str) -> ! {
     eprintln!(
         "bench_peer: {msg}\nusage: bench_peer --role send|recv --transport iox|uds --out FILE \
          [--domain D] [--socket PATH] [--rate HZ] [--count N] [--wait event|spin|hybrid] \
-         [--spin-us US] [--cpu N]"
+         [--spin-us US] [--cpu N] [--fifo PRIO]"
     );
     std::process::exit(2)
 }
@@ -63,6 +66,7 @@ fn parse() -> Args {
         wait: WaitMode::Event,
         spin: Duration::from_micros(50),
         cpu: None,
+        fifo: 0,
     };
     let mut it = std::env::args().skip(1);
     while let Some(k) = it.next() {
@@ -91,6 +95,7 @@ fn parse() -> Args {
                     c => Some(num(c) as usize),
                 }
             }
+            "--fifo" => a.fifo = num(&v).clamp(0.0, 99.0) as u8,
             _ => usage(&format!("unknown argument {k}")),
         }
     }
@@ -111,6 +116,12 @@ fn main() {
     if let Some(c) = a.cpu {
         if let Err(e) = ipc::pin_to_cpu(c) {
             eprintln!("bench_peer: pin to CPU {c}: {e}");
+            std::process::exit(1);
+        }
+    }
+    if a.fifo > 0 {
+        if let Err(e) = ipc::lock_memory().and_then(|_| ipc::set_fifo(a.fifo)) {
+            eprintln!("bench_peer: SCHED_FIFO {}: {e}", a.fifo);
             std::process::exit(1);
         }
     }

@@ -94,6 +94,10 @@ enum Cmd {
         /// Do not run the lockstep L assembly.
         #[arg(long)]
         skip_lockstep: bool,
+        /// SCHED_FIFO priority (1-99, with mlockall) for every process and baseline peer;
+        /// 0 = the normal scheduler. Needs root or CAP_SYS_NICE. Default: the rig's.
+        #[arg(long, value_parser = clap::value_parser!(u8).range(0..=99))]
+        fifo: Option<u8>,
     },
     /// Fit the PSD calibration: from measured points (CSV `x,y,v1,v2,v3,v4`) or, with
     /// --synthesize, from the emulated sensor of a rig (a bulb on a grid of known points).
@@ -159,16 +163,20 @@ fn main() -> ExitCode {
             stall_us,
             out,
             skip_lockstep,
+            fifo,
         } => cmd_bench(
-            rig,
-            rate,
-            duration,
-            baseline_duration,
+            bench_options(
+                rig,
+                rate,
+                duration,
+                baseline_duration,
+                placement,
+                stall_us,
+                out,
+            ),
             wait.as_deref(),
-            placement,
-            stall_us,
-            out,
             skip_lockstep,
+            fifo,
         ),
         Cmd::Calibrate {
             rig,
@@ -389,36 +397,45 @@ fn cmd_calibrate(
     Ok(())
 }
 
-#[allow(clippy::too_many_arguments)]
-fn cmd_bench(
+/// The options of `float bench` that need no checking here.
+fn bench_options(
     rig: PathBuf,
     rate: Option<f64>,
     duration: f64,
     baseline_duration: Option<f64>,
-    wait: Option<&str>,
     placement: Option<String>,
     stall_us: f64,
     out: Option<PathBuf>,
+) -> float_processes::bench::BenchOptions {
+    float_processes::bench::BenchOptions {
+        rig,
+        rate,
+        duration,
+        baseline_duration,
+        wait: None,
+        placement,
+        stall_us,
+        out,
+        skip_lockstep: false,
+        fifo: None,
+    }
+}
+
+fn cmd_bench(
+    mut opts: float_processes::bench::BenchOptions,
+    wait: Option<&str>,
     skip_lockstep: bool,
+    fifo: Option<u8>,
 ) -> Result<(), Failure> {
     use float_processes::bench;
-    let wait = match wait {
+    opts.wait = match wait {
         None => None,
         Some(w) => Some(float_shared::rig::WaitMode::parse(w).ok_or_else(|| {
             bad_input(format!("--wait must be event, spin or hybrid (got {w:?})"))
         })?),
     };
-    let opts = bench::BenchOptions {
-        rig,
-        rate,
-        duration,
-        baseline_duration,
-        wait,
-        placement,
-        stall_us,
-        out,
-        skip_lockstep,
-    };
+    opts.skip_lockstep = skip_lockstep;
+    opts.fifo = fifo;
     let prepared = bench::prepare(&opts).map_err(bad_input)?;
     float_shared::ipc::install_termination_handler();
     bench::run(&prepared).map_err(|e| runtime(format!("{e:#}")))?;

@@ -68,7 +68,8 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
             Record::Servos(x) => e.servos = Some(x),
         }
     }
-    let node = RigNode::new(&rig.domain, "plant")?;
+    // The replay source stands where the plant stands: its CPU and wait strategy.
+    let node = RigNode::for_process(&rig, "plant")?;
     let psd = node.publisher::<PsdFrame>(services::HW_PSD)?;
     let enc = node.publisher::<EncoderFrame>(services::HW_ENCODERS)?;
     let valves_sub = node.subscriber::<ValveCommand>(services::HW_VALVES)?;

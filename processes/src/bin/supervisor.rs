@@ -106,6 +106,8 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
             if let Some(m) = sup.membership() {
                 membership.send(m)?;
             }
+            // The command is out: the re-plan it asked for, off the latency path.
+            sup.after_command();
             let h = &mut health.health;
             h.cycles += 1;
             h.rejected = sup.rejected();
