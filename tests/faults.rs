@@ -18,13 +18,17 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use float_tests::{
-    f, float, read_bodies, read_events, repo, signal, summary, tick_log_starts, tick_log_ticks,
-    TestRig,
+    f, float, read_bodies, read_events, repo, signal, summary, tick_log, tick_log_starts,
+    tick_log_ticks, TestRig,
 };
 
 const TMP: &str = env!("CARGO_TARGET_TMPDIR");
 /// Control period of the default rig (s).
 const PERIOD: f64 = 0.01;
+/// The actuator's `watchdog_periods` of the default rig.
+const WATCHDOG: u64 = 2;
+/// The realtime cases run one at a time (they measure on the wall clock).
+static REALTIME: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
 /// One row of the plant's `actuation.csv`: what the hardware applied in a tick.
 #[derive(Debug, Clone, Copy)]
@@ -210,7 +214,12 @@ fn kill_case(name: &str, tag: &str, at: u64) -> String {
     // Every recorded stream is complete up to the fault: the ground truth has every tick
     // the plant ran, and no torn line.
     let (_, bodies) = read_bodies(&dir.join("bodies.csv"));
-    assert_eq!(bodies.len() as u64, n_act, "bodies.csv has every tick");
+    // (A kill between the flushes of two files may leave one a tick ahead.)
+    assert!(
+        (bodies.len() as i64 - n_act as i64).abs() <= 1,
+        "bodies.csv has {} ticks, actuation.csv {n_act}",
+        bodies.len()
+    );
     for (i, g) in bodies.iter().enumerate() {
         assert!(
             (g[0].1.t - i as f64 * PERIOD).abs() < 1e-9,
@@ -229,6 +238,20 @@ fn kill_case(name: &str, tag: &str, at: u64) -> String {
             let mm = placement_mm(&s);
             assert!(mm < 3.0, "W1 placed {mm:.2} mm off after the restart");
             let safe = ticks_to_safe(&act, last_tick);
+            // The commands stopped: either the watchdog closed everything in time, or the
+            // stream came back before it had to (the actuator ran at most `watchdog`
+            // cycles without a command of its tick).
+            let without = tick_log(&dir.join("timing_actuator.bin"))
+                .iter()
+                .filter(|r| r[0] > last_tick && r[3] == 0)
+                .count();
+            match safe {
+                Some(k) => assert!(k <= WATCHDOG + 2, "safe only {k} periods after the kill"),
+                None => assert!(
+                    without as u64 <= WATCHDOG,
+                    "{without} actuator cycles without a command and never safe"
+                ),
+            }
             // The estimates have a gap only where the live stream had one (the restart).
             let (_, est) = float_tests::read_numeric(&dir.join("estimates.csv"));
             let ticks: Vec<u64> = est.iter().map(|r| r[1] as u64).collect();
@@ -257,7 +280,9 @@ fn kill_case(name: &str, tag: &str, at: u64) -> String {
                         "{k} periods ({:.0} ms) after the kill",
                         k as f64 * PERIOD * 1e3
                     ),
-                    None => "never needed (commands resumed within the watchdog)".into(),
+                    None => format!(
+                        "never needed (commands missing for {without} cycles, within the watchdog)"
+                    ),
                 }
             )
         }
@@ -278,9 +303,19 @@ fn kill_case(name: &str, tag: &str, at: u64) -> String {
             }
             let k = ticks_to_safe(&act, last_tick)
                 .unwrap_or_else(|| panic!("the hardware never became safe after the kill"));
-            let watchdog = 2;
+            // The valves are commanded closed within the watchdog's cycles, and are shut
+            // for a whole tick one period later at most (the closing delay).
+            let commanded = act
+                .iter()
+                .find(|a| a.tick > last_tick && a.safe)
+                .map(|a| a.tick - last_tick)
+                .unwrap();
             assert!(
-                k <= watchdog + 1,
+                commanded <= WATCHDOG + 1,
+                "commanded safe {commanded} periods after"
+            );
+            assert!(
+                k <= WATCHDOG + 2,
                 "valves closed and joints held {k} periods after the kill of {name}"
             );
             // And it stayed safe to the end of the record.
@@ -508,8 +543,18 @@ fn sigterm_of_float_up_stops_every_process_in_order_the_actuation_last_and_safe(
         .map(|a| a.tick)
         .unwrap();
     assert!(last.is_safe() && last.safe, "{last:?}");
-    // Every tick after the supervisor stopped was safe, and the actuator itself said so
-    // (fresh safe commands, not the driver's dead-man) before it stopped.
+    // The supervisor's last cycle: its end-of-stream command followed. The actuator went
+    // safe at its next cycle (the valves shut for a whole tick one period later at most,
+    // the closing delay), and the hardware stayed safe to the end.
+    let sup_last = *tick_log_ticks(&dir.join("timing_supervisor.bin"))
+        .last()
+        .unwrap();
+    assert!(
+        safe_from <= sup_last + 2,
+        "safe only from tick {safe_from}, the supervisor stopped after tick {sup_last}"
+    );
+    // And the actuator itself said so (fresh safe commands, not the driver's dead-man)
+    // before it stopped.
     let by_actuator = act
         .iter()
         .filter(|a| a.tick >= safe_from && a.fresh && a.safe)
@@ -518,8 +563,9 @@ fn sigterm_of_float_up_stops_every_process_in_order_the_actuation_last_and_safe(
     let actuator_log = std::fs::read_to_string(dir.join("actuator.log")).unwrap();
     println!(
         "SIGTERM at tick {at}: stop order supervisor, estimator, psd, actuator, plant; every \
-         exit 0; hardware safe from tick {safe_from} to the end ({} ticks, {by_actuator} of \
-         them on the actuator's own safe command); actuator: {}",
+         exit 0; the supervisor's last tick {sup_last}, hardware safe from tick {safe_from} \
+         to the end ({} ticks, {by_actuator} of them on the actuator's own safe command); \
+         actuator: {}",
         last.tick + 1 - safe_from,
         actuator_log.lines().last().unwrap_or("")
     );
@@ -691,6 +737,7 @@ fn a_corrupt_replay_log_exits_2_before_any_process_starts() {
 /// SIGSTOP of `name` for 0.5 s (50 control periods; its deadline is one) during the first
 /// propulsion of a realtime run, then SIGCONT; returns what the case prints.
 fn freeze_case(name: &str) -> String {
+    let _one_at_a_time = REALTIME.lock().unwrap_or_else(|e| e.into_inner());
     let rig = TestRig::new(
         TMP,
         &format!("freeze-{name}"),
@@ -720,12 +767,13 @@ fn freeze_case(name: &str) -> String {
         .windows(2)
         .position(|w| w[1].1.saturating_sub(w[0].1) > 300_000_000)
         .unwrap_or_else(|| panic!("no freeze in the record of {name}"));
-    let (frozen_after, thawed) = (starts[i].0, starts[i + 1].0);
+    let frozen_after = starts[i].0;
     let act = actuation(&dir);
     let k = ticks_to_safe(&act, frozen_after)
         .unwrap_or_else(|| panic!("never safe after the freeze of {name}"));
+    // The watchdog's cycles, then the closing delay (see the kill cases).
     assert!(
-        k <= 3,
+        k <= WATCHDOG + 2,
         "valves closed and joints held {k} periods after {name} froze"
     );
     // Safe until the stream resumed, and it did resume after the thaw.
@@ -740,9 +788,23 @@ fn freeze_case(name: &str) -> String {
             .all(Act::is_safe),
         "not safe throughout the freeze"
     );
+    // Not before the thaw: the plant's tick when the frozen process ran again (on the
+    // monotonic clock) bounds the resumption from below.
+    let thaw_ns = starts[i + 1].1;
+    let plant_at_thaw = tick_log_starts(&dir.join("timing_plant.bin"))
+        .iter()
+        .take_while(|(_, s)| *s <= thaw_ns)
+        .last()
+        .map(|(t, _)| *t)
+        .unwrap();
     assert!(
-        resumed >= thawed.min(frozen_after + 40),
-        "resumed at {resumed} while frozen"
+        plant_at_thaw >= frozen_after + 20,
+        "the freeze lasted {} ticks only",
+        plant_at_thaw - frozen_after
+    );
+    assert!(
+        resumed >= plant_at_thaw,
+        "resumed at {resumed}, before the thaw at plant tick {plant_at_thaw}"
     );
     format!(
         "SIGSTOP {name} for 0.5 s at tick {frozen_after} (realtime): valves closed and joints \

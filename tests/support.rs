@@ -315,13 +315,20 @@ pub fn tick_log_ticks(path: &Path) -> Vec<u64> {
 
 /// The (tick, start time on the monotonic clock in ns) of each record of a tick log.
 pub fn tick_log_starts(path: &Path) -> Vec<(u64, u64)> {
+    tick_log(path).into_iter().map(|r| (r[0], r[2])).collect()
+}
+
+/// The records of a tick log: `[tick, due_ns, start_ns, recv_ns, sent_ns, compute_ns]`
+/// (`recv_ns` 0: the input that ends the hop did not come in time).
+pub fn tick_log(path: &Path) -> Vec<[u64; 6]> {
     let b = std::fs::read(path).unwrap_or_default();
     if b.len() < 8 {
         return Vec::new();
     }
-    let u = |c: &[u8], i: usize| u64::from_le_bytes(c[8 * i..8 * i + 8].try_into().unwrap());
     b[8..]
         .chunks_exact(48)
-        .map(|c| (u(c, 0), u(c, 2)))
+        .map(|c| {
+            std::array::from_fn(|i| u64::from_le_bytes(c[8 * i..8 * i + 8].try_into().unwrap()))
+        })
         .collect()
 }

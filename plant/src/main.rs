@@ -237,11 +237,18 @@ fn tick_loop(
         trs.stamp.sent_ns = sent;
         truth_pub.send(trs)?;
         // The actuation for this tick.
-        let deadline = Instant::now()
-            + match rig.clock {
-                Clock::Lockstep => timeout,
-                Clock::Realtime => period,
-            };
+        // The actuation for this tick: in realtime until shortly before the next tick is
+        // due (the step's compute fits in the rest), so the hardware keeps its rate
+        // whatever the rig does; a later command is applied at the next tick.
+        let deadline = match rig.clock {
+            Clock::Lockstep => Instant::now() + timeout,
+            Clock::Realtime => {
+                let next = start + period * (tick as u32 + 1);
+                next.checked_sub(period / 10)
+                    .unwrap_or(next)
+                    .max(Instant::now())
+            }
+        };
         let (mut got_v, mut got_s) = (false, false);
         let (wait0, mut valves_ns) = (ipc::now_ns(), 0);
         loop {

@@ -1992,6 +1992,44 @@ mod tests {
     }
 
     #[test]
+    fn a_cold_start_is_invalid_until_the_supervisor_s_membership_is_taken() {
+        use float_shared::wire::Membership;
+        let sc = scenario();
+        let mut e = Estimator::new(&sc, &EstimatorConfig::default());
+        assert!(!e.awaits_membership());
+        e.cold_start();
+        let mut b = Bulbs::default();
+        b.stamp.tick = 5;
+        b.stamp.tick_ns = 50_000_000;
+        assert_eq!(e.update(&b).valid, 0);
+        // A membership from another scenario (wrong count) is refused: still waiting.
+        let w = World::initial(&sc);
+        let mut m = Membership::from_world(&w.holders, None).unwrap();
+        m.n -= 1;
+        assert!(e.take_membership(&m).is_err());
+        assert!(e.awaits_membership());
+        // The supervisor's: taken once, with its event count.
+        let mut holders = w.holders.clone();
+        holders[0] = Holder::Gripper {
+            arm: ArmId::B,
+            rel: Pose::new(0.0, 0.1, 0.2),
+        };
+        let mut m = Membership::from_world(&holders, None).unwrap();
+        m.event_seq = 4;
+        assert_eq!(e.take_membership(&m), Ok(true));
+        assert!(!e.awaits_membership());
+        assert_eq!(e.holders().0, &holders[..]);
+        assert_eq!(e.take_membership(&m), Ok(false), "taken once only");
+        // Event 4 counts as applied: announcing it again changes nothing.
+        let st = SupervisorStatus {
+            event_seq: 4,
+            event_kind: event_kind::PICKUP,
+            ..SupervisorStatus::default()
+        };
+        assert!(!e.set_supervisor(&st));
+    }
+
+    #[test]
     fn encoder_counts_round_trip() {
         let q = [0.1, -1.2, 3.0, -3.1, 0.0, 2.2];
         let c = encoder_counts(&q, 40000.0);

@@ -110,6 +110,8 @@ pub struct Supervisor {
     holding: bool,
     /// When the current hold began.
     hold_since: Option<f64>,
+    /// Time and tick of the last cycle.
+    last_cycle: Option<(f64, u64)>,
     /// Estimates rejected for a non-finite number.
     rejected: u64,
     /// A re-plan asked for in this cycle, done by [`Supervisor::after_command`] once the
@@ -172,6 +174,7 @@ impl Supervisor {
             progress: 0.0,
             holding: false,
             hold_since: None,
+            last_cycle: None,
             rejected: 0,
             deferred: None,
             replans: 0,
@@ -353,9 +356,32 @@ impl Supervisor {
             .chain(est.q.iter())
             .chain(est.qd.iter())
             .all(|v| v.is_finite());
+        // A negative variance is as broken as a non-finite one.
+        let finite = finite && est.var.iter().flatten().all(|v| *v >= 0.0);
         if !finite {
             self.rejected += 1;
         }
+        // Estimates that did not come (a dead or frozen estimator or PSD acquisition, or
+        // this process frozen): the actuator's watchdog held the hardware safe meanwhile,
+        // so the step resumes as after a hold of the missing time. One missing tick is
+        // within the watchdog and changes nothing.
+        if let Some((t_last, tick_last)) = self.last_cycle {
+            let gap = tick.saturating_sub(tick_last);
+            if gap > 2 && !self.holding && !self.finished() {
+                let period = (t - t_last) / gap as f64;
+                let missing = t - t_last - period;
+                self.resume(t, est, missing);
+                self.note(
+                    t,
+                    est,
+                    format!(
+                        "resume after {missing:.2} s without estimates ({} ticks)",
+                        gap - 1
+                    ),
+                );
+            }
+        }
+        self.last_cycle = Some((t, tick));
         let stale = est.valid & 7 != 7 || !finite;
         let sigma = (0..3)
             .map(|i| est.var[i][0].max(est.var[i][1]).sqrt())
@@ -970,6 +996,34 @@ mod tests {
     }
 
     #[test]
+    fn missing_estimates_count_as_a_hold() {
+        let sc = scenario();
+        let mut sup = Supervisor::new(&sc, &SupervisorConfig::default(), 0.3);
+        let enc = EncoderFrame::default();
+        let mut path = Vec::new();
+        // 1 s of motion, 2 s without any estimate, 1 s more.
+        for tick in (0..100u64).chain(300..400) {
+            let c = sup.update(&estimate(&sc, tick, 1e-4, 1e-4), &enc);
+            path.push(c.q_set);
+        }
+        let d = |a: &[f64; 6], b: &[f64; 6]| {
+            a.iter()
+                .zip(b.iter())
+                .map(|(x, y)| (x - y).abs())
+                .fold(0.0, f64::max)
+        };
+        let (step, jump) = (d(&path[99], &path[98]), d(&path[100], &path[99]));
+        assert!(step > 0.0);
+        assert!(jump <= 1.5 * step, "jump {jump} after the gap, step {step}");
+        let log: Vec<String> = sup.take_log().into_iter().map(|l| l.event).collect();
+        assert!(
+            log.iter()
+                .any(|e| e == "resume after 2.00 s without estimates (200 ticks)"),
+            "{log:?}"
+        );
+    }
+
+    #[test]
     fn non_finite_or_uncertain_rates_make_it_hold_and_are_counted() {
         let sc = scenario();
         let mut sup = Supervisor::new(&sc, &SupervisorConfig::default(), 0.3);
@@ -978,12 +1032,16 @@ mod tests {
         est.xd[1][0] = f64::NAN;
         assert_eq!(sup.update(&est, &enc).active, 0);
         assert_eq!(sup.rejected(), 1);
+        let mut est = estimate(&sc, 1, 1e-4, 1e-4);
+        est.var[2][4] = -1e-6;
+        assert_eq!(sup.update(&est, &enc).active, 0, "negative variance");
+        assert_eq!(sup.rejected(), 2);
         // Rates known only to 1 cm/s: too uncertain.
-        let est = estimate(&sc, 1, 1e-4, 0.01);
+        let est = estimate(&sc, 2, 1e-4, 0.01);
         assert_eq!(sup.update(&est, &enc).active, 0);
-        let est = estimate(&sc, 2, 1e-4, 1e-4);
+        let est = estimate(&sc, 3, 1e-4, 1e-4);
         assert_eq!(sup.update(&est, &enc).active, 1);
-        assert_eq!(sup.rejected(), 1);
+        assert_eq!(sup.rejected(), 2);
         // The last command ends the stream.
         let last = sup.final_command();
         assert_eq!((last.active, last.end), (0, 1));

@@ -83,14 +83,22 @@ fn spawn(name: &str, bin: &str, rig: &Path, dir: &Path, restarted: bool) -> anyh
             path.display()
         );
     }
-    // A restarted process appends to its log.
-    let log = std::fs::OpenOptions::new()
-        .create(true)
-        .append(true)
-        .open(dir.join(format!("{name}.log")))?;
+    // A restarted process appends to its log; a first start begins it.
+    let path_log = dir.join(format!("{name}.log"));
+    let log = if restarted {
+        std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(&path_log)?
+    } else {
+        std::fs::File::create(&path_log)?
+    };
     let err = log.try_clone()?;
     let mut cmd = Command::new(&path);
     cmd.arg("--rig").arg(rig).arg("--run-dir").arg(dir);
+    // Its own process group: a Ctrl-C at the terminal reaches float up only, which then
+    // stops the processes in order (the actuation last).
+    std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
     if restarted {
         cmd.arg("--restarted").arg("1");
     }
@@ -385,7 +393,8 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
 }
 
 /// After the supervisor stopped: waits (at most `limit`) until the actuator reports its
-/// safe state, while the hardware still ticks and the actuator lives; else returns.
+/// safe state, while the hardware still ticks (the plant runs, or drivers are external)
+/// and the actuator lives; else returns.
 fn wait_until_safe(watch: &mut Watch, procs: &mut [Proc], limit: Duration) {
     let t = Instant::now();
     while t.elapsed() < limit {
@@ -396,13 +405,17 @@ fn wait_until_safe(watch: &mut Watch, procs: &mut [Proc], limit: Duration) {
                 .find(|p| p.name == n)
                 .is_some_and(|p| matches!(p.child.try_wait(), Ok(None)))
         };
-        let ticking = watch
-            .health("plant")
-            .is_some_and(|h| h.state == health_state::RUNNING);
+        // With external drivers there is no plant process: the hardware is assumed on.
+        let has_plant = procs.iter().any(|p| p.name == "plant");
+        let ticking = !has_plant
+            || (alive(procs, "plant")
+                && watch
+                    .health("plant")
+                    .is_some_and(|h| h.state == health_state::RUNNING));
         let safe = watch
             .health("actuator")
             .is_some_and(|h| h.state == health_state::SAFE);
-        if safe || !ticking || !alive(procs, "actuator") || !alive(procs, "plant") {
+        if safe || !ticking || !alive(procs, "actuator") {
             return;
         }
         std::thread::sleep(Duration::from_millis(5));

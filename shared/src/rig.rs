@@ -743,6 +743,20 @@ impl RigConfig {
                 }
             }
         }
+        // Only these pick up mid-run after a restart (the estimator from the supervisor's
+        // membership, the PSD acquisition has no state); the others would start over.
+        for (name, p) in [
+            ("plant", &self.processes.plant),
+            ("supervisor", &self.processes.supervisor),
+            ("actuator", &self.processes.actuator),
+        ] {
+            if p.policy == Policy::Restart {
+                out.push(format!(
+                    "processes.{name}.policy: \"restart\" is not supported for the {name} (it \
+                     cannot resume a run); use \"stop\""
+                ));
+            }
+        }
         let t = &self.timing;
         if !t.hybrid_spin_us.is_finite() || t.hybrid_spin_us < 0.0 || t.hybrid_spin_us > 1e6 {
             out.push(format!(

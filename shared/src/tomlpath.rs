@@ -25,7 +25,10 @@ fn key_of(s: &str) -> Option<String> {
 
 /// The dotted path of the key at byte `at` of `text`, if it can be told.
 pub fn field_path(text: &str, at: usize) -> Option<String> {
-    let at = at.min(text.len());
+    let mut at = at.min(text.len());
+    while !text.is_char_boundary(at) {
+        at -= 1;
+    }
     let mut table: Vec<String> = Vec::new();
     let mut arrays: std::collections::BTreeMap<String, usize> = Default::default();
     let line_start = text[..at].rfind('\n').map_or(0, |i| i + 1);

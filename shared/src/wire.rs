@@ -491,11 +491,19 @@ impl Membership {
             if part >= n {
                 return Err(format!("docking at workpiece {part}"));
             }
+            let t = table(self.dock_table)?;
+            let slot = (self.dock_slot != 255).then_some(self.dock_slot as usize);
+            if slot.is_some_and(|k| k >= model.table(t).slots.len()) {
+                return Err(format!(
+                    "docking on slot {} that does not exist",
+                    self.dock_slot
+                ));
+            }
             Some(Dock {
-                table: table(self.dock_table)?,
+                table: t,
                 arm: arm(self.dock_arm)?,
                 part,
-                slot: (self.dock_slot != 255).then_some(self.dock_slot as usize),
+                slot,
             })
         } else {
             None
@@ -575,6 +583,51 @@ mod tests {
             size_of::<Membership>(),
             24 + 4 + 6 + 3 * MAX_PARTS + 6 + 24 * MAX_PARTS
         );
+    }
+
+    #[test]
+    fn memberships_round_trip_and_bad_ones_are_refused() {
+        use crate::geom::Pose;
+        use crate::model::{ArmId, TableId};
+        use crate::world::{Dock, Holder, World};
+        let sc =
+            crate::scenario::Scenario::from_str(crate::scenario::DEFAULT_SCENARIO, "l.toml", "l")
+                .unwrap();
+        let m = &sc.model;
+        let mut holders = World::initial(&sc).holders;
+        holders[0] = Holder::Gripper {
+            arm: ArmId::A,
+            rel: Pose::new(0.01, -0.02, 0.3),
+        };
+        holders[1] = Holder::Joined {
+            to: 0,
+            rel: Pose::new(0.1, 0.0, 1.5),
+        };
+        let dock = Some(Dock {
+            table: TableId::Assembly,
+            arm: ArmId::A,
+            part: 0,
+            slot: Some(0),
+        });
+        let w = Membership::from_world(&holders, dock).unwrap();
+        assert_eq!(w.to_world(m).unwrap(), (holders.clone(), dock));
+        let bad = |f: &dyn Fn(&mut Membership)| {
+            let mut b = w;
+            f(&mut b);
+            b.to_world(m).unwrap_err()
+        };
+        assert!(bad(&|b| b.kind[2] = 7).contains("holder kind"));
+        assert!(bad(&|b| b.index[1] = 1).contains("joined to 1"));
+        assert!(bad(&|b| {
+            b.kind[0] = holder_kind::JOINED;
+            b.index[0] = 1;
+        })
+        .contains("cycle"));
+        assert!(bad(&|b| b.slot[2] = 40).contains("slot 40"));
+        assert!(bad(&|b| b.dock_slot = 9).contains("slot 9"));
+        assert!(bad(&|b| b.n = 1).contains("workpieces"));
+        assert!(bad(&|b| b.rel[1][2] = f64::NAN).contains("not finite"));
+        assert!(bad(&|b| b.dock_table = 2).contains("table 2"));
     }
 
     #[test]

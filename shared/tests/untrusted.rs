@@ -81,9 +81,13 @@ proptest! {
     ) {
         let log = sample_log();
         let mut d = log.clone();
+        let mut seen = std::collections::BTreeSet::new();
         for (i, x) in flips {
+            // Each byte flipped once (two equal flips of a byte would cancel).
             let i = i % d.len();
-            d[i] ^= x;
+            if seen.insert(i) {
+                d[i] ^= x;
+            }
         }
         prop_assert!(boundary::parse(&d).is_err(), "damage went unnoticed");
         let cut = cut % log.len();

@@ -54,10 +54,15 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
         Some(d) => {
             use std::io::Write;
             let p = d.join("estimates.csv");
-            let file = std::fs::OpenOptions::new()
-                .create(true)
-                .append(true)
-                .open(&p)?;
+            // A restarted estimator appends to the record of the run.
+            let file = if restarted {
+                std::fs::OpenOptions::new()
+                    .create(true)
+                    .append(true)
+                    .open(&p)?
+            } else {
+                std::fs::File::create(&p)?
+            };
             let empty = file.metadata()?.len() == 0;
             let mut f = std::io::BufWriter::new(file);
             if empty {
@@ -91,7 +96,8 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
                 health.health.gaps += b.stamp.tick - l - 1;
             }
             last = Some(b.stamp.tick);
-            for m in membership.drain()? {
+            // The newest membership is the one that holds.
+            if let Some(m) = membership.drain()?.pop() {
                 match est.take_membership(&m) {
                     Ok(true) => {
                         eprintln!(
