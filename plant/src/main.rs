@@ -129,8 +129,8 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
     let enc = node.publisher::<EncoderFrame>(services::HW_ENCODERS)?;
     let truth_pub = node.publisher::<Truth>(services::TRUTH)?;
     let valves_sub = node.subscriber::<ValveCommand>(services::HW_VALVES)?;
-    let servos_sub = node.subscriber::<ServoCommand>(services::HW_SERVOS)?;
-    let status_sub = node.subscriber::<SupervisorStatus>(services::SUPERVISOR)?;
+    let servos_sub = node.reader::<ServoCommand>(services::HW_SERVOS)?;
+    let status_sub = node.reader::<SupervisorStatus>(services::SUPERVISOR)?;
     let mut health = HealthPub::new(&node, "plant", 10)?;
     let mut rec = match &args.run_dir {
         Some(d) => Some(Recorder::new(d, body_names(&sc.model))?),

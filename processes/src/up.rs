@@ -240,7 +240,7 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
     let node = RigNode::new(&rig.domain, "float-up")?;
     let mut watch = Watch {
         health: Vec::new(),
-        status: node.subscriber::<SupervisorStatus>(services::SUPERVISOR)?,
+        status: node.reader::<SupervisorStatus>(services::SUPERVISOR)?,
         last_status: SupervisorStatus::default(),
     };
     let boundary = match &rig.boundary {
@@ -251,7 +251,7 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
     for n in CONSUMERS.iter().copied().chain(boundary.map(|b| b.0)) {
         watch.health.push((
             n.to_string(),
-            node.subscriber::<Health>(&services::health(n))?,
+            node.reader::<Health>(&services::health(n))?,
             Health::default(),
         ));
     }

@@ -178,16 +178,29 @@ impl RigNode {
         &self,
         service: &str,
     ) -> Result<Sub<T>, IpcError> {
+        let mut s = self.reader::<T>(service)?;
+        s.listener = Some(
+            self.events(service)?
+                .listener_builder()
+                .create()
+                .map_err(|e| err(format!("listener on {service}"), e))?,
+        );
+        Ok(s)
+    }
+
+    /// A subscriber on `service` that is only drained, never waited on: it has no
+    /// listener, so publishers wake nobody for it (every notification is a system call on
+    /// the publisher's path). [`Sub::wait`] on it polls.
+    pub fn reader<T: std::fmt::Debug + ZeroCopySend + Copy + 'static>(
+        &self,
+        service: &str,
+    ) -> Result<Sub<T>, IpcError> {
         let subscriber = self
             .data::<T>(service)?
             .subscriber_builder()
             .create()
             .map_err(|e| err(format!("subscriber on {service}"), e))?;
-        let listener = self
-            .events(service)?
-            .listener_builder()
-            .create()
-            .map_err(|e| err(format!("listener on {service}"), e))?;
+        let listener = None;
         Ok(Sub {
             subscriber,
             listener,
@@ -225,10 +238,10 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Pub<T> {
     }
 }
 
-/// A subscriber with its wake-up listener.
+/// A subscriber with its wake-up listener (none for a [`RigNode::reader`]).
 pub struct Sub<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> {
     subscriber: Subscriber<ipc::Service, T, ()>,
-    listener: Listener<ipc::Service>,
+    listener: Option<Listener<ipc::Service>>,
     wait: WaitMode,
     spin: Duration,
     service: String,
@@ -271,7 +284,9 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Sub<T> {
                 if self.spin_until(deadline.min(Instant::now() + self.spin))? {
                     // Take the notification of this sample too, so the next blocking wait
                     // does not wake on it.
-                    let _ = self.listener.try_wait(|_| {});
+                    if let Some(l) = &self.listener {
+                        let _ = l.try_wait(|_| {});
+                    }
                     return Ok(true);
                 }
                 self.block(deadline)
@@ -298,16 +313,28 @@ impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Sub<T> {
     /// wake-up is only believed when a sample is there; otherwise it waits again for the
     /// rest of the timeout.
     fn block(&self, deadline: Instant) -> Result<bool, IpcError> {
+        let Some(listener) = &self.listener else {
+            // A reader: poll, sleeping a little in between.
+            loop {
+                if self.has_samples()? {
+                    return Ok(true);
+                }
+                if termination_requested() || Instant::now() >= deadline {
+                    return Ok(false);
+                }
+                std::thread::sleep(Duration::from_micros(200));
+            }
+        };
         loop {
             if self.has_samples()? {
-                let _ = self.listener.try_wait(|_| {});
+                let _ = listener.try_wait(|_| {});
                 return Ok(true);
             }
             let left = deadline.saturating_duration_since(Instant::now());
             if left.is_zero() {
                 return Ok(false);
             }
-            match self.listener.timed_wait(|_| {}, left) {
+            match listener.timed_wait(|_| {}, left) {
                 Ok(_) => {}
                 // A signal (SIGTERM from `float up`) interrupts the wait: not an error, the
                 // caller checks the termination flag.

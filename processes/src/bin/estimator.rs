@@ -43,10 +43,10 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
     let node = RigNode::for_process(&rig, "estimator")?;
     let mut ticks = TickLog::create(&rig, args.run_dir.as_deref(), "estimator")?;
     let bulbs = node.subscriber::<Bulbs>(services::BULBS)?;
-    let encoders = node.subscriber::<EncoderFrame>(services::HW_ENCODERS)?;
-    let valves = node.subscriber::<ValveCommand>(services::HW_VALVES)?;
-    let status = node.subscriber::<SupervisorStatus>(services::SUPERVISOR)?;
-    let membership = node.subscriber::<Membership>(services::MEMBERSHIP)?;
+    let encoders = node.reader::<EncoderFrame>(services::HW_ENCODERS)?;
+    let valves = node.reader::<ValveCommand>(services::HW_VALVES)?;
+    let status = node.reader::<SupervisorStatus>(services::SUPERVISOR)?;
+    let membership = node.reader::<Membership>(services::MEMBERSHIP)?;
     let state = node.publisher::<Estimate>(services::STATE)?;
     let mut health = HealthPub::new(&node, "estimator", 10)?;
     // The estimates, for evaluation against the plant's ground truth.

@@ -73,7 +73,7 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
     let psd = node.publisher::<PsdFrame>(services::HW_PSD)?;
     let enc = node.publisher::<EncoderFrame>(services::HW_ENCODERS)?;
     let valves_sub = node.subscriber::<ValveCommand>(services::HW_VALVES)?;
-    let servos_sub = node.subscriber::<ServoCommand>(services::HW_SERVOS)?;
+    let servos_sub = node.reader::<ServoCommand>(services::HW_SERVOS)?;
     let mut health = HealthPub::new(&node, "plant", 10)?;
     health.set(
         health_state::RUNNING,

@@ -37,7 +37,7 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
     let node = RigNode::for_process(&rig, "supervisor")?;
     let mut ticks = TickLog::create(&rig, args.run_dir.as_deref(), "supervisor")?;
     let state = node.subscriber::<Estimate>(services::STATE)?;
-    let encoders = node.subscriber::<EncoderFrame>(services::HW_ENCODERS)?;
+    let encoders = node.reader::<EncoderFrame>(services::HW_ENCODERS)?;
     let status_pub = node.publisher::<SupervisorStatus>(services::SUPERVISOR)?;
     let command = node.publisher::<SupervisorCommand>(services::COMMAND)?;
     let membership = node.publisher::<Membership>(services::MEMBERSHIP)?;
