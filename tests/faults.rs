@@ -830,3 +830,99 @@ fn sigstop_of_the_estimator_for_longer_than_its_deadline() {
 fn sigstop_of_the_actuator_for_longer_than_its_deadline() {
     println!("{}", freeze_case("actuator"));
 }
+
+/// kill -9 of `name` during the first propulsion of a realtime run: the time on the wall
+/// clock from the kill to the first tick with every valve closed and the joints held
+/// (an upper bound: that tick's start), and what the policy did.
+fn realtime_kill_case(name: &str) -> String {
+    let _one_at_a_time = REALTIME.lock().unwrap_or_else(|e| e.into_inner());
+    let rig = TestRig::new(
+        TMP,
+        &format!("rtkill-{name}"),
+        "clock = \"realtime\"\nseed = 6\n[timing]\nrecord = true\n",
+        None,
+    );
+    let (dir, mut child) = rig.spawn_up("run", &["--max-wall", "9"]);
+    assert!(wait_for_tick(
+        &dir,
+        600,
+        &mut child,
+        Duration::from_secs(60)
+    ));
+    let pid = rig.pid_of(name).unwrap();
+    let killed_ns = float_shared::ipc::now_ns();
+    signal(pid, "KILL");
+    let _ = wait_end(&mut child, Duration::from_secs(60));
+    rig.assert_clean();
+    let out = std::fs::read_to_string(rig.dir.join("run.out")).unwrap_or_default();
+    assert!(
+        out.contains(&format!("{name} died (killed by signal 9)")),
+        "{out}"
+    );
+    let plant = tick_log_starts(&dir.join("timing_plant.bin"));
+    let at_kill = plant
+        .iter()
+        .take_while(|(_, s)| *s <= killed_ns)
+        .last()
+        .map(|(t, _)| *t)
+        .unwrap();
+    let act = actuation(&dir);
+    let k = ticks_to_safe(&act, at_kill);
+    let s = summary(&dir);
+    let outcome = s["outcome"].as_str().unwrap().to_string();
+    let when = |k: u64| {
+        plant
+            .iter()
+            .find(|(t, _)| *t == at_kill + k)
+            .map(|(_, st)| st.saturating_sub(killed_ns) as f64 * 1e-6)
+    };
+    match name {
+        "estimator" => {
+            // Restarted and running again before the run's wall-time limit.
+            assert_eq!(outcome, "timed_out", "{out}");
+            assert_eq!(f(&s, &["restarts", "count"]), 1.0);
+            let k = k.unwrap_or_else(|| panic!("never safe after the kill"));
+            assert!(k <= WATCHDOG + 2, "safe {k} periods after the kill");
+            let resumed = act
+                .iter()
+                .find(|a| a.tick > at_kill + k && a.fresh && !a.safe)
+                .map(|a| a.tick)
+                .unwrap_or_else(|| panic!("the actuation never resumed after the restart"));
+            format!(
+                "kill -9 estimator at tick {at_kill} (realtime): hardware safe {k} periods later \
+                 (by {:.1} ms after the kill), restarted, actuation resumed at tick {resumed} \
+                 ({:.2} s after the kill)",
+                when(k).unwrap_or(f64::NAN),
+                when(resumed - at_kill).unwrap_or(f64::NAN) * 1e-3
+            )
+        }
+        _ => {
+            assert!(outcome.starts_with("died"), "{outcome}");
+            let k = k.unwrap_or_else(|| panic!("never safe after the kill of {name}"));
+            assert!(
+                k <= WATCHDOG + 2,
+                "safe {k} periods after the kill of {name}"
+            );
+            format!(
+                "kill -9 {name} at tick {at_kill} (realtime): valves closed and joints held {k} \
+                 periods later, by {:.1} ms after the kill on the wall clock; run stopped",
+                when(k).unwrap_or(f64::NAN)
+            )
+        }
+    }
+}
+
+#[test]
+fn kill_9_in_realtime_of_the_supervisor() {
+    println!("{}", realtime_kill_case("supervisor"));
+}
+
+#[test]
+fn kill_9_in_realtime_of_the_actuator() {
+    println!("{}", realtime_kill_case("actuator"));
+}
+
+#[test]
+fn kill_9_in_realtime_of_the_estimator() {
+    println!("{}", realtime_kill_case("estimator"));
+}
