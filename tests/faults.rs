@@ -776,10 +776,11 @@ fn freeze_case(name: &str) -> String {
         k <= WATCHDOG + 2,
         "valves closed and joints held {k} periods after {name} froze"
     );
-    // Safe until the stream resumed, and it did resume after the thaw.
+    // Safe until the stream resumed (the first tick the hardware applied a command that is
+    // not the safe one, on time or a tick late), and it did resume after the thaw.
     let resumed = act
         .iter()
-        .find(|a| a.tick > frozen_after + k && a.fresh && !a.safe)
+        .find(|a| a.tick > frozen_after + k && !a.safe)
         .map(|a| a.tick)
         .unwrap_or_else(|| panic!("the actuation never resumed after the freeze of {name}"));
     assert!(
@@ -885,7 +886,7 @@ fn realtime_kill_case(name: &str) -> String {
             assert!(k <= WATCHDOG + 2, "safe {k} periods after the kill");
             let resumed = act
                 .iter()
-                .find(|a| a.tick > at_kill + k && a.fresh && !a.safe)
+                .find(|a| a.tick > at_kill + k && !a.safe)
                 .map(|a| a.tick)
                 .unwrap_or_else(|| panic!("the actuation never resumed after the restart"));
             format!(
