@@ -734,30 +734,54 @@ fn a_corrupt_replay_log_exits_2_before_any_process_starts() {
     }
 }
 
-/// SIGSTOP of `name` for 0.5 s (50 control periods; its deadline is one) during the first
-/// propulsion of a realtime run, then SIGCONT; returns what the case prints.
-fn freeze_case(name: &str) -> String {
+/// A realtime L assembly (one at a time, per-tick records) in which `fault` is done to
+/// process `name` (given its pid) 6 s in, in the first propulsion (4 s to 25 s); the run
+/// ends at `max_wall` seconds. Returns the rig, the run folder and float up's exit code.
+fn realtime_fault(
+    tag: &str,
+    seed: u64,
+    max_wall: &str,
+    name: &str,
+    fault: impl FnOnce(u32),
+) -> (TestRig, std::path::PathBuf, Option<i32>) {
     let _one_at_a_time = REALTIME.lock().unwrap_or_else(|e| e.into_inner());
     let rig = TestRig::new(
         TMP,
-        &format!("freeze-{name}"),
-        "clock = \"realtime\"\nseed = 5\n[timing]\nrecord = true\n",
+        tag,
+        &format!("clock = \"realtime\"\nseed = {seed}\n[timing]\nrecord = true\n"),
         None,
     );
-    let (dir, mut child) = rig.spawn_up("run", &["--max-wall", "10"]);
-    // 6 s in: the robot flies its first propulsion (4 s to 25 s).
+    let (dir, mut child) = rig.spawn_up("run", &["--max-wall", max_wall]);
     assert!(wait_for_tick(
         &dir,
         600,
         &mut child,
         Duration::from_secs(60)
     ));
-    let pid = rig.pid_of(name).unwrap();
-    signal(pid, "STOP");
-    std::thread::sleep(Duration::from_millis(500));
-    signal(pid, "CONT");
+    fault(rig.pid_of(name).unwrap());
     let code = wait_end(&mut child, Duration::from_secs(60));
     rig.assert_clean();
+    (rig, dir, code)
+}
+
+/// The plant's tick running at `ns` on the monotonic clock (its per-tick record).
+fn plant_tick_at(dir: &Path, ns: u64) -> u64 {
+    tick_log_starts(&dir.join("timing_plant.bin"))
+        .iter()
+        .take_while(|(_, s)| *s <= ns)
+        .last()
+        .map(|(t, _)| *t)
+        .unwrap()
+}
+
+/// SIGSTOP of `name` for 0.5 s (50 control periods; its deadline is one) during the first
+/// propulsion of a realtime run, then SIGCONT; returns what the case prints.
+fn freeze_case(name: &str) -> String {
+    let (_rig, dir, code) = realtime_fault(&format!("freeze-{name}"), 5, "10", name, |pid| {
+        signal(pid, "STOP");
+        std::thread::sleep(Duration::from_millis(500));
+        signal(pid, "CONT");
+    });
     let s = summary(&dir);
     assert_eq!(s["outcome"].as_str(), Some("timed_out"), "code {code:?}");
     // The freeze on the frozen process's own clock: the record after which it did not run
@@ -791,13 +815,7 @@ fn freeze_case(name: &str) -> String {
     );
     // Not before the thaw: the plant's tick when the frozen process ran again (on the
     // monotonic clock) bounds the resumption from below.
-    let thaw_ns = starts[i + 1].1;
-    let plant_at_thaw = tick_log_starts(&dir.join("timing_plant.bin"))
-        .iter()
-        .take_while(|(_, s)| *s <= thaw_ns)
-        .last()
-        .map(|(t, _)| *t)
-        .unwrap();
+    let plant_at_thaw = plant_tick_at(&dir, starts[i + 1].1);
     assert!(
         plant_at_thaw >= frozen_after + 20,
         "the freeze lasted {} ticks only",
@@ -836,37 +854,18 @@ fn sigstop_of_the_actuator_for_longer_than_its_deadline() {
 /// clock from the kill to the first tick with every valve closed and the joints held
 /// (an upper bound: that tick's start), and what the policy did.
 fn realtime_kill_case(name: &str) -> String {
-    let _one_at_a_time = REALTIME.lock().unwrap_or_else(|e| e.into_inner());
-    let rig = TestRig::new(
-        TMP,
-        &format!("rtkill-{name}"),
-        "clock = \"realtime\"\nseed = 6\n[timing]\nrecord = true\n",
-        None,
-    );
-    let (dir, mut child) = rig.spawn_up("run", &["--max-wall", "9"]);
-    assert!(wait_for_tick(
-        &dir,
-        600,
-        &mut child,
-        Duration::from_secs(60)
-    ));
-    let pid = rig.pid_of(name).unwrap();
-    let killed_ns = float_shared::ipc::now_ns();
-    signal(pid, "KILL");
-    let _ = wait_end(&mut child, Duration::from_secs(60));
-    rig.assert_clean();
+    let mut killed_ns = 0;
+    let (rig, dir, _) = realtime_fault(&format!("rtkill-{name}"), 6, "9", name, |pid| {
+        killed_ns = float_shared::ipc::now_ns();
+        signal(pid, "KILL");
+    });
     let out = std::fs::read_to_string(rig.dir.join("run.out")).unwrap_or_default();
     assert!(
         out.contains(&format!("{name} died (killed by signal 9)")),
         "{out}"
     );
     let plant = tick_log_starts(&dir.join("timing_plant.bin"));
-    let at_kill = plant
-        .iter()
-        .take_while(|(_, s)| *s <= killed_ns)
-        .last()
-        .map(|(t, _)| *t)
-        .unwrap();
+    let at_kill = plant_tick_at(&dir, killed_ns);
     let act = actuation(&dir);
     let k = ticks_to_safe(&act, at_kill);
     let s = summary(&dir);

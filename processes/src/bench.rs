@@ -273,21 +273,11 @@ struct Detectors {
     threads: Vec<std::thread::JoinHandle<DetectorLog>>,
 }
 
-fn set_fifo() -> bool {
-    #[repr(C)]
-    struct SchedParam {
-        priority: i32,
-    }
-    extern "C" {
-        fn sched_setscheduler(pid: i32, policy: i32, param: *const SchedParam) -> i32;
-    }
-    const SCHED_FIFO: i32 = 1;
-    // SAFETY: sets the scheduling class of the calling thread only.
-    unsafe { sched_setscheduler(0, SCHED_FIFO, &SchedParam { priority: 1 }) == 0 }
-}
-
 impl Detectors {
-    fn start(cpus: &[usize]) -> Self {
+    /// One detector thread per CPU, pinned, under SCHED_FIFO at `priority`: above the
+    /// rig's own (its `fifo_priority` + 1), so that the rig's processes do not count as
+    /// host stalls.
+    fn start(cpus: &[usize], priority: u8) -> Self {
         let stop = Arc::new(AtomicBool::new(false));
         let threads = cpus
             .iter()
@@ -295,7 +285,7 @@ impl Detectors {
                 let stop = stop.clone();
                 std::thread::spawn(move || {
                     let pinned = ipc::pin_to_cpu(cpu).is_ok();
-                    let fifo = pinned && set_fifo();
+                    let fifo = pinned && ipc::set_fifo(priority).is_ok();
                     let mut samples = Vec::with_capacity(1 << 16);
                     while !stop.load(Ordering::Relaxed) {
                         let t0 = ipc::now_ns();
@@ -1110,7 +1100,10 @@ pub fn run(pr: &Prepared) -> Result<PathBuf> {
     let lk_rig = dir.join("lockstep_rig.toml");
     write_rig(&lk_rig, &pr.lockstep, "the lockstep run of the bench")?;
 
-    let detectors = Detectors::start(&pr.allowed);
+    let detectors = Detectors::start(
+        &pr.allowed,
+        pr.rig.timing.fifo_priority.saturating_add(1).min(99),
+    );
     let mut segs = Vec::new();
     let result = (|| -> Result<_> {
         // 1. The rig.

@@ -41,6 +41,24 @@ fn sample_log() -> Vec<u8> {
     v
 }
 
+/// `text` with each `(at, len, with)` applied: `len` bytes from `at` replaced by `with`
+/// (both ends moved back to character boundaries).
+fn edit(text: &str, cuts: Vec<(usize, usize, String)>) -> String {
+    let mut s = text.to_string();
+    for (at, len, with) in cuts {
+        let mut a = at.min(s.len());
+        while !s.is_char_boundary(a) {
+            a -= 1;
+        }
+        let mut b = (a + len).min(s.len());
+        while !s.is_char_boundary(b) {
+            b -= 1;
+        }
+        s.replace_range(a..b, &with);
+    }
+    s
+}
+
 proptest! {
     #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]
 
@@ -57,14 +75,7 @@ proptest! {
     fn edited_rig_files_are_errors_or_valid_never_panics(
         cuts in proptest::collection::vec((0usize..RIG.len(), 0usize..30, "\\PC{0,12}"), 1..4)
     ) {
-        let mut s = RIG.to_string();
-        for (at, len, with) in cuts {
-            let mut a = at.min(s.len());
-            while !s.is_char_boundary(a) { a -= 1; }
-            let mut b = (a + len).min(s.len());
-            while !s.is_char_boundary(b) { b -= 1; }
-            s.replace_range(a..b, &with);
-        }
+        let s = edit(RIG, cuts);
         let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("untrusted");
         std::fs::create_dir_all(&dir).unwrap();
         let p = dir.join("edited.toml");
@@ -101,14 +112,7 @@ proptest! {
     fn edited_scenarios_are_errors_or_valid_never_panics(
         cuts in proptest::collection::vec((0usize..DEFAULT_SCENARIO.len(), 0usize..40, "\\PC{0,12}"), 1..4)
     ) {
-        let mut s = DEFAULT_SCENARIO.to_string();
-        for (at, len, with) in cuts {
-            let mut a = at.min(s.len());
-            while !s.is_char_boundary(a) { a -= 1; }
-            let mut b = (a + len).min(s.len());
-            while !s.is_char_boundary(b) { b -= 1; }
-            s.replace_range(a..b, &with);
-        }
+        let s = edit(DEFAULT_SCENARIO, cuts);
         if let Err(e) = Scenario::from_str(&s, "edited.toml", "edited") {
             prop_assert!(e.to_string().contains("edited.toml"), "{}", e);
         }
