@@ -48,6 +48,19 @@ fn segment_times(seg: &Segment, dt: f64, last: bool) -> Vec<f64> {
     ts
 }
 
+/// Opens a record file of a run: appended to when `append` (a restarted process goes on
+/// with the record of its run), else created empty.
+pub fn record_file(path: &Path, append: bool) -> std::io::Result<std::fs::File> {
+    if append {
+        std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(path)
+    } else {
+        std::fs::File::create(path)
+    }
+}
+
 /// Samples the plan at the output instants (see the module docs).
 pub fn samples(plan: &Plan, dt: f64) -> impl Iterator<Item = (f64, &Segment)> + '_ {
     let n = plan.segments.len();

@@ -55,14 +55,7 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
             use std::io::Write;
             let p = d.join("estimates.csv");
             // A restarted estimator appends to the record of the run.
-            let file = if restarted {
-                std::fs::OpenOptions::new()
-                    .create(true)
-                    .append(true)
-                    .open(&p)?
-            } else {
-                std::fs::File::create(&p)?
-            };
+            let file = float_shared::output::record_file(&p, restarted)?;
             let empty = file.metadata()?.len() == 0;
             let mut f = std::io::BufWriter::new(file);
             if empty {
