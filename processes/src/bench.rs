@@ -39,8 +39,10 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
+use crate::say;
 use anyhow::{bail, Context, Result};
 use float_shared::ipc::{self, TickRecord, WaitMode};
+use float_shared::records::folder;
 use float_shared::rig::{cpu_list_text, Boundary, Placement, RigConfig, PIPELINE};
 use plotters::coord::Shift;
 use plotters::element::DashedPathElement;
@@ -107,6 +109,9 @@ fn abs_string(p: &Path) -> String {
 pub fn prepare(opts: &BenchOptions) -> Result<Prepared, String> {
     let file = opts.rig.display().to_string();
     let (rig, _) = up::check(&opts.rig)?;
+    if let Some(o) = &opts.out {
+        folder::check(o, folder::Kind::Bench).map_err(|e| e.to_string())?;
+    }
     if rig.boundary != Boundary::Plant {
         return Err(format!(
             "{file}: boundary.source: float bench runs the emulated plant (got {:?})",
@@ -1007,19 +1012,7 @@ pub fn run(pr: &Prepared) -> Result<PathBuf> {
         .out
         .clone()
         .unwrap_or_else(|| crate::up::default_run_dir("bench"));
-    if dir.exists() {
-        // Replace an earlier bench's folder, nothing else.
-        let empty = std::fs::read_dir(&dir).is_ok_and(|mut d| d.next().is_none());
-        if !empty && !dir.join("bench_rig.toml").exists() {
-            bail!(
-                "{} exists and is not a float bench folder: not replacing it",
-                dir.display()
-            );
-        }
-        std::fs::remove_dir_all(&dir).with_context(|| dir.display().to_string())?;
-    }
-    std::fs::create_dir_all(&dir).with_context(|| dir.display().to_string())?;
-    let dir = std::fs::canonicalize(&dir)?;
+    let dir = folder::create_in_place(&dir, folder::Kind::Bench)?;
     let period_ns = pr.rig.period_ns();
     let base_s = o.baseline_duration.unwrap_or(o.duration);
     let (kind_of, kinds) = hop_kinds(pr.cpus);
@@ -1036,7 +1029,7 @@ pub fn run(pr: &Prepared) -> Result<PathBuf> {
                 .join(", ")
         ),
     };
-    println!(
+    say!(
         "float bench: {}, realtime {} Hz (physics {} Hz), wait {}{}, placement {}",
         o.rig.display(),
         pr.rate,
@@ -1050,12 +1043,12 @@ pub fn run(pr: &Prepared) -> Result<PathBuf> {
         placement
     );
     if pr.rig.timing.fifo_priority > 0 {
-        println!(
+        say!(
             "  SCHED_FIFO priority {} with mlockall for every process and baseline peer",
             pr.rig.timing.fifo_priority
         );
     }
-    println!(
+    say!(
         "  rig {} s, baselines {} s each ({}), lockstep L assembly{}; folder {}",
         o.duration,
         base_s,
@@ -1068,7 +1061,7 @@ pub fn run(pr: &Prepared) -> Result<PathBuf> {
         dir.display()
     );
     for n in &pr.notes {
-        println!("  note: {n}");
+        say!("  note: {n}");
     }
     if pr.wait != WaitMode::Event {
         let cpus_used = match pr.cpus {
@@ -1080,7 +1073,7 @@ pub fn run(pr: &Prepared) -> Result<PathBuf> {
             }
             None => pr.allowed.len(),
         };
-        println!(
+        say!(
             "  note: {} waits keep a CPU busy for every waiting process: they are for hosts with \
              cores to spare (one per process).{}",
             pr.wait.name(),
@@ -1107,7 +1100,7 @@ pub fn run(pr: &Prepared) -> Result<PathBuf> {
     let mut segs = Vec::new();
     let result = (|| -> Result<_> {
         // 1. The rig.
-        println!("  running the rig ...");
+        say!("  running the rig ...");
         let rig_dir = dir.join("rig");
         let (_, outcome) = segment("rig", &mut segs, || {
             up::up(
@@ -1130,7 +1123,7 @@ pub fn run(pr: &Prepared) -> Result<PathBuf> {
         // 2. Baselines.
         let mut bases: Vec<(HopKind, Series, Series)> = Vec::new();
         for k in &kinds {
-            println!("  baselines {} ...", k.describe());
+            say!("  baselines {} ...", k.describe());
             let iox = segment(&format!("iox {}", k.tag()), &mut segs, || {
                 baseline(pr, &dir, "iox", *k, base_s)
             })?;
@@ -1143,7 +1136,7 @@ pub fn run(pr: &Prepared) -> Result<PathBuf> {
         let lockstep = if o.skip_lockstep {
             None
         } else {
-            println!("  lockstep L assembly ...");
+            say!("  lockstep L assembly ...");
             let lk_dir = dir.join("lockstep");
             let (_, oc) = segment("lockstep", &mut segs, || {
                 up::up(
@@ -1486,7 +1479,7 @@ pub fn run(pr: &Prepared) -> Result<PathBuf> {
         &title,
     )
     .with_context(|| png.display().to_string())?;
-    println!(
+    say!(
         "\nwrote {} (summary.csv, samples.csv, ticks.csv, detector.csv, stalls.csv, bench.toml, \
          latency_cdf.svg/png; run folders rig/{})",
         dir.display(),

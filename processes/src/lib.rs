@@ -4,6 +4,7 @@ pub mod actuator;
 pub mod bench;
 pub mod calibrate;
 pub mod closed_loop;
+pub mod console;
 pub mod estimator;
 pub mod plot;
 pub mod summary;

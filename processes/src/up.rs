@@ -17,8 +17,10 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
+use crate::say;
 use anyhow::{bail, Context};
 use float_shared::ipc::{self, health_state, RigNode, Sub};
+use float_shared::records::folder;
 use float_shared::rig::{Boundary, Policy, RigConfig};
 use float_shared::scenario::Scenario;
 use float_shared::wire::{self, services, Health, SupervisorStatus};
@@ -210,11 +212,10 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
         .out
         .clone()
         .unwrap_or_else(|| default_run_dir(&sc.name));
-    std::fs::create_dir_all(&dir).with_context(|| dir.display().to_string())?;
-    let dir = std::fs::canonicalize(&dir)?;
+    let dir = folder::create_in_place(&dir, folder::Kind::Run)?;
     let say = |s: &str| {
         if !opts.quiet {
-            println!("{s}");
+            say!("{s}");
         }
     };
     say(&format!(
@@ -341,7 +342,7 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
                     .iter()
                     .map(|(_, _, h)| h.missed_deadlines)
                     .sum();
-                println!(
+                say!(
                     "  step {}/{} {:<4} {:>5.1}%  sim t {:>7.2} s  real-time factor {:>6.2}  deadline misses {}{}",
                     s.step + 1,
                     s.n_steps,

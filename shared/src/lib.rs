@@ -20,6 +20,7 @@ pub mod output;
 pub mod plan;
 pub mod primitives;
 pub mod psd;
+pub mod records;
 pub mod rig;
 pub mod scenario;
 pub mod tomlpath;

@@ -8,7 +8,9 @@ use std::process::ExitCode;
 use std::time::Instant;
 
 use clap::{Parser, Subcommand};
+use float_processes::say;
 use float_shared::plan::{self, NodeReport, StepReport};
+use float_shared::records::folder::{self, FolderError, Kind, Staged};
 use float_shared::scenario::Scenario;
 
 #[derive(Parser)]
@@ -28,7 +30,9 @@ enum Cmd {
     Plan {
         /// Scenario file (TOML). Default: the built-in L assembly (config/l_assembly.toml).
         scenario: Option<PathBuf>,
-        /// Output folder (replaced if it exists).
+        /// Output folder. An earlier plan record there is replaced; any other existing
+        /// folder (user files, `.`, a folder above the working directory, home, `/`) is
+        /// refused.
         #[arg(long, default_value = "out/l_assembly")]
         out: PathBuf,
         /// Output time step (s). Default: the scenario's settings.output_step.
@@ -130,6 +134,15 @@ fn bad_input(msg: impl ToString) -> Failure {
     }
 }
 
+/// An output folder refused (exit 2) or failing to be written (exit 1).
+fn folder_failure(e: FolderError) -> Failure {
+    if e.is_refusal() {
+        bad_input(e)
+    } else {
+        runtime(e)
+    }
+}
+
 fn runtime(msg: impl ToString) -> Failure {
     Failure {
         code: 1,
@@ -187,7 +200,7 @@ fn main() -> ExitCode {
         Cmd::Plot { dir } => float_processes::plot::plot(&dir)
             .map(|files| {
                 for f in files {
-                    println!("wrote {}", f.display());
+                    say!("wrote {}", f.display());
                 }
             })
             .map_err(|e| runtime(format!("{e:#}"))),
@@ -202,7 +215,7 @@ fn main() -> ExitCode {
 }
 
 fn print_step(r: &StepReport) {
-    println!(
+    say!(
         "[{:>2}/{}] {:<4} t {:>8.2} -> {:>8.2} s  {}",
         r.step + 1,
         r.of,
@@ -215,16 +228,16 @@ fn print_step(r: &StepReport) {
 
 fn print_nodes(n: &NodeReport) {
     let sys = n.table.system_name();
-    println!(
+    say!(
         "\nstep {} {}: node rates (vx m/s, vy m/s, omega deg/s); propulsion {:.2} s (requested {:.2} s)",
         n.step + 1,
         n.primitive,
         n.duration.1,
         n.duration.0
     );
-    println!("  node  {:>9}  {:>31}  {:>31}", "t [s]", "RS", sys);
+    say!("  node  {:>9}  {:>31}  {:>31}", "t [s]", "RS", sys);
     for (i, (t, rs, ts)) in n.nodes.iter().enumerate() {
-        println!(
+        say!(
             "  {:>4}  {:>9.3}  {:>9.5} {:>9.5} {:>9.4}  {:>9.5} {:>9.5} {:>9.4}",
             i + 1,
             t,
@@ -236,7 +249,7 @@ fn print_nodes(n: &NodeReport) {
             ts[2].to_degrees()
         );
     }
-    println!(
+    say!(
         "  want  {:>9}  {:>31}  {:>9.5} {:>9.5} {:>9.4}",
         "",
         "",
@@ -264,13 +277,15 @@ fn cmd_plan(
     if !dt.is_finite() || dt <= 0.0 {
         return Err(bad_input(format!("--dt must be finite and > 0 (got {dt})")));
     }
-    println!(
+    say!(
         "float plan: scenario \"{}\" ({} steps), integration step {} s, output step {} s",
         sc.name,
         sc.steps.len(),
         sc.settings.integration_step,
         dt
     );
+    // The folder is checked before any work: a refused one costs nothing.
+    let staged = Staged::new(out, Kind::Plan).map_err(folder_failure)?;
     let t0 = Instant::now();
     let plan = plan::run(&sc, &mut print_step).map_err(|e| {
         bad_input(format!(
@@ -284,33 +299,14 @@ fn cmd_plan(
     for n in &plan.nodes {
         print_nodes(n);
     }
-    // Write into a temporary folder beside the target, then rename: a folder named `out`
-    // is complete or absent.
-    let parent = out
-        .parent()
-        .filter(|p| !p.as_os_str().is_empty())
-        .unwrap_or(Path::new("."));
-    std::fs::create_dir_all(parent).map_err(|e| runtime(format!("{}: {e}", parent.display())))?;
-    let name = out
-        .file_name()
-        .map(|s| s.to_string_lossy().into_owned())
-        .unwrap_or_else(|| "out".into());
-    let tmp = parent.join(format!(".{name}.tmp-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&tmp);
-    std::fs::create_dir_all(&tmp).map_err(|e| runtime(format!("{}: {e}", tmp.display())))?;
+    // Written into a temporary folder beside the target, then renamed: a folder named
+    // `out` is complete or absent, and nothing but an earlier plan record is replaced.
     let t1 = Instant::now();
-    let written = float_shared::output::write_all(&plan, &tmp, dt).and_then(|_| {
-        if out.exists() {
-            std::fs::remove_dir_all(out)?;
-        }
-        std::fs::rename(&tmp, out)
-    });
-    if let Err(e) = written {
-        let _ = std::fs::remove_dir_all(&tmp);
-        return Err(runtime(format!("writing {}: {e}", out.display())));
-    }
+    float_shared::output::write_all(&plan, staged.dir(), dt)
+        .map_err(|e| runtime(format!("writing {}: {e}", out.display())))?;
+    staged.commit().map_err(folder_failure)?;
     let t_write = t1.elapsed();
-    println!(
+    say!(
         "\nassembly of {:.2} s simulated; planned in {:.1} ms, record written in {:.1} ms to {}",
         plan.t_end,
         t_plan.as_secs_f64() * 1e3,
@@ -320,7 +316,7 @@ fn cmd_plan(
     if plot {
         let files = float_processes::plot::plot(out).map_err(|e| runtime(format!("{e:#}")))?;
         for f in files {
-            println!("wrote {}", f.display());
+            say!("wrote {}", f.display());
         }
     }
     Ok(())
@@ -335,7 +331,10 @@ fn cmd_up(
 ) -> Result<(), Failure> {
     if check {
         let (cfg, sc) = float_processes::up::check(rig).map_err(bad_input)?;
-        println!(
+        if let Some(o) = &out {
+            folder::check(o, Kind::Run).map_err(folder_failure)?;
+        }
+        say!(
             "{}: ok (scenario \"{}\", {} steps, clock {:?}, {} Hz, domain {})",
             rig.display(),
             sc.name,
@@ -347,6 +346,9 @@ fn cmd_up(
         return Ok(());
     }
     float_processes::up::check(rig).map_err(bad_input)?;
+    if let Some(o) = &out {
+        folder::check(o, Kind::Run).map_err(folder_failure)?;
+    }
     float_shared::ipc::install_termination_handler();
     let opts = float_processes::up::UpOptions {
         out,
@@ -388,7 +390,7 @@ fn cmd_calibrate(
         .map(Path::to_path_buf)
         .unwrap_or_else(|| cfg.resolve(&cfg.psd.calibration));
     calibrate::write(&cal, &path).map_err(|e| runtime(e.to_string()))?;
-    println!(
+    say!(
         "calibration from {n} points: residual rms {:.3} mm, max {:.3} mm; written to {}",
         rms * 1e3,
         max * 1e3,

@@ -1,0 +1,3 @@
+//! The records the rig writes: its output folders and their files.
+
+pub mod folder;
