@@ -973,6 +973,108 @@ impl Actuator {
     }
 }
 
+/// How an actuator cycle's wait for its command stands ([`ActuatorStage::offer`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Awaited {
+    /// The command of the tick (or a later one) came.
+    Command,
+    /// The supervisor ended its stream: there is nothing to wait for.
+    Ended,
+    /// Still waiting.
+    Pending,
+}
+
+/// What one actuator cycle produced, to be published in this order: the servo command,
+/// then the valve command (the hardware applies the tick once both came).
+#[derive(Debug, Clone)]
+pub struct ActuatorOutputs {
+    /// Servo, prismatic and gripper commands for the tick.
+    pub servos: ServoCommand,
+    /// Valve timings for the tick.
+    pub valves: ValveCommand,
+    /// The actuator entered or left its safe state in this cycle: its status line.
+    pub safe_changed: Option<String>,
+}
+
+/// The actuator process's cycle: its input-selection rule (how long the command of a
+/// tick is awaited, when the wait is over) around [`Actuator`].
+///
+/// The hardware tick drives it: for each encoder frame (tick k) the process offers the
+/// supervisor commands that come ([`ActuatorStage::offer`]) until the command of tick k
+/// is there, the stream has ended, or [`ActuatorStage::command_wait`] has passed; then
+/// [`ActuatorStage::step`] gives the tick's outputs.
+#[derive(Debug, Clone)]
+pub struct ActuatorStage {
+    /// The actuator.
+    pub actuator: Actuator,
+    wait: std::time::Duration,
+    /// The supervisor ended its stream (it stopped): no command is awaited until one
+    /// comes again.
+    ended: bool,
+    was_safe: bool,
+}
+
+impl ActuatorStage {
+    /// The stage of `actuator` on a rig with `clock`: in lockstep the pipeline sets the
+    /// pace and a command is awaited up to a quarter of the lockstep timeout; in realtime
+    /// a command later than half a period is late.
+    pub fn new(
+        actuator: Actuator,
+        clock: float_shared::rig::Clock,
+        lockstep_timeout_ms: f64,
+    ) -> Self {
+        let wait = match clock {
+            float_shared::rig::Clock::Lockstep => {
+                std::time::Duration::from_millis(lockstep_timeout_ms as u64 / 4)
+            }
+            float_shared::rig::Clock::Realtime => {
+                std::time::Duration::from_nanos(u64::from(actuator.period_ns()) / 2)
+            }
+        };
+        Self {
+            actuator,
+            wait,
+            ended: false,
+            was_safe: true,
+        }
+    }
+
+    /// How long the command of a tick is awaited.
+    pub fn command_wait(&self) -> std::time::Duration {
+        self.wait
+    }
+
+    /// Takes the commands that came while tick `tick`'s is awaited (oldest first).
+    pub fn offer(&mut self, commands: &[SupervisorCommand], tick: u64) -> Awaited {
+        let mut got = false;
+        for c in commands {
+            self.actuator.on_command(c, tick);
+            self.ended = c.end == 1;
+            got |= c.stamp.tick >= tick && !self.ended;
+        }
+        if got {
+            Awaited::Command
+        } else if self.ended {
+            Awaited::Ended
+        } else {
+            Awaited::Pending
+        }
+    }
+
+    /// The outputs for hardware tick `tick` ([`Actuator::cycle`]).
+    pub fn step(&mut self, tick: Stamp) -> ActuatorOutputs {
+        let (valves, servos) = self.actuator.cycle(tick);
+        let safe = valves.safe == 1;
+        let safe_changed = (safe != self.was_safe).then(|| self.actuator.status_line());
+        self.was_safe = safe;
+        ActuatorOutputs {
+            servos,
+            valves,
+            safe_changed,
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

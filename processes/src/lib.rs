@@ -7,6 +7,7 @@ pub mod closed_loop;
 pub mod console;
 pub mod estimator;
 pub mod plot;
+pub mod replay;
 pub mod summary;
 pub mod supervisor;
 pub mod up;

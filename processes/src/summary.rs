@@ -9,8 +9,6 @@ use float_shared::rig::RigConfig;
 use float_shared::scenario::{Scenario, Step};
 use float_shared::wire::Health;
 
-use crate::up::Outcome;
-
 /// The rows of one time of a bodies-format CSV: name and `[mass, inertia, x, y, theta,
 /// vx, vy, omega]`.
 pub type Rows = Vec<(String, [f64; 8])>;
@@ -39,6 +37,29 @@ pub fn last_rows(path: &Path) -> anyhow::Result<(f64, Rows)> {
         rows.push((f[1].to_string(), v));
     }
     Ok((t_last, rows))
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Outcome {
+    /// The supervisor finished the scenario.
+    Done,
+    /// The supervisor stopped on an error.
+    Failed(String),
+    /// A process died (name, how).
+    Died(String, String),
+    /// Ctrl-C or SIGTERM.
+    Interrupted,
+    /// The wall-time limit passed.
+    TimedOut,
+}
+
+/// Writes `text` to `path`, creating it, synced to disk.
+fn write_text(path: &Path, text: &str) -> std::io::Result<()> {
+    use std::io::Write;
+    let mut f = std::fs::File::create(path)?;
+    f.write_all(text.as_bytes())?;
+    f.sync_all()
 }
 
 /// Writes `summary.toml` into `dir` and returns a human-readable version.
@@ -152,7 +173,7 @@ pub fn write(
         writeln!(t, "r{i} = {{ process = {n:?}, died = {how:?} }}")?;
     }
     let _ = sim_t;
-    crate::up::write_text(&dir.join("summary.toml"), &t)?;
+    write_text(&dir.join("summary.toml"), &t)?;
     Ok(format!(
         "summary ({}):\n{t}",
         dir.join("summary.toml").display()

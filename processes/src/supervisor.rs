@@ -19,7 +19,8 @@ use float_shared::plan::{self, Motion, Plan, Propulsion, Segment};
 use float_shared::rig::SupervisorConfig;
 use float_shared::scenario::{Scenario, Step};
 use float_shared::wire::{
-    event_kind, set_msg, EncoderFrame, Estimate, SupervisorCommand, SupervisorStatus,
+    event_kind, set_msg, valid, EncoderFrame, Estimate, Membership, Primitive, RunState,
+    SupervisorCommand, SupervisorStatus,
 };
 use float_shared::world::{Dock, Owner, World};
 use glam::DVec2;
@@ -125,19 +126,47 @@ pub struct Supervisor {
     integral: [f64; 3],
     /// Time of the last tracking update.
     last_track: Option<f64>,
+    /// The newest encoder frame (the switches).
+    switches: EncoderFrame,
 }
 
-fn primitive_code(s: &Step) -> u8 {
+fn primitive_of(s: &Step) -> Primitive {
     match s {
-        Step::S { .. } => 0,
-        Step::P { .. } => 1,
-        Step::D { .. } => 2,
-        Step::K {} => 3,
-        Step::R {} => 4,
-        Step::PDK { .. } => 5,
-        Step::PDR { .. } => 6,
-        Step::Wait { .. } => 7,
+        Step::S { .. } => Primitive::S,
+        Step::P { .. } => Primitive::P,
+        Step::D { .. } => Primitive::D,
+        Step::K {} => Primitive::K,
+        Step::R {} => Primitive::R,
+        Step::PDK { .. } => Primitive::Pdk,
+        Step::PDR { .. } => Primitive::Pdr,
+        Step::Wait { .. } => Primitive::Wait,
     }
+}
+
+/// Everything that came for one supervisor cycle (the cycle of estimate `estimate`).
+#[derive(Debug, Clone, Copy)]
+pub struct SupervisorInputs<'a> {
+    /// The estimate of tick k.
+    pub estimate: &'a Estimate,
+    /// The encoder frames that came since the last cycle, oldest first: the newest holds
+    /// the switches (latch, gripper, prismatic) the cycle acts on.
+    pub encoders: &'a [EncoderFrame],
+}
+
+/// What one supervisor cycle produced, to be published in this order: the status (the
+/// estimator applies announced events on the next tick), the command, the membership.
+#[derive(Debug, Clone, Copy)]
+pub struct SupervisorOutputs {
+    /// The status after the cycle.
+    pub status: SupervisorStatus,
+    /// The command for the actuator.
+    pub command: SupervisorCommand,
+    /// The membership as announced (what a restarted estimator starts from).
+    pub membership: Option<Membership>,
+    /// The switches used were not of the estimate's tick: the tick they were of (the
+    /// hardware publishes the encoder frame of tick k before its PSD frame, so in order
+    /// they are; counted as stale by the process).
+    pub stale_switches: Option<u64>,
 }
 
 impl Supervisor {
@@ -181,6 +210,28 @@ impl Supervisor {
             tracking_error: [0.0; 3],
             integral: [0.0; 3],
             last_track: None,
+            switches: EncoderFrame::default(),
+        }
+    }
+
+    /// One cycle, with its input-selection rule: the switches are those of the newest
+    /// encoder frame that came (of the estimate's tick, when the hardware keeps the tick
+    /// contract). Call [`Supervisor::after_command`] once the command is published: the
+    /// re-plan a cycle asks for runs there, off the latency path.
+    pub fn step(&mut self, inputs: SupervisorInputs<'_>) -> SupervisorOutputs {
+        if let Some(e) = inputs.encoders.last() {
+            self.switches = *e;
+        }
+        let est = inputs.estimate;
+        let stale_switches =
+            (self.switches.stamp.tick != est.stamp.tick).then_some(self.switches.stamp.tick);
+        let switches = self.switches;
+        let command = self.update(est, &switches);
+        SupervisorOutputs {
+            status: self.status(),
+            command,
+            membership: self.membership(),
+            stale_switches,
         }
     }
 
@@ -224,9 +275,8 @@ impl Supervisor {
 
     /// The membership as announced so far (where each workpiece is, the docking), on the
     /// wire: what a restarted estimator starts from.
-    pub fn membership(&self) -> Option<float_shared::wire::Membership> {
-        let mut m =
-            float_shared::wire::Membership::from_world(&self.members.holders, self.members.dock)?;
+    pub fn membership(&self) -> Option<Membership> {
+        let mut m = Membership::from_world(&self.members.holders, self.members.dock)?;
         m.stamp = self.status.stamp;
         m.event_seq = self.status.event_seq;
         Some(m)
@@ -322,7 +372,7 @@ impl Supervisor {
     fn fail(&mut self, t: f64, est: &Estimate, msg: String) {
         self.note(t, est, format!("failed: {msg}"));
         set_msg(&mut self.status.msg, &msg);
-        self.status.state = 3;
+        self.status.state = RunState::Failed.into();
         self.phase = Phase::Failed(msg);
     }
 
@@ -333,7 +383,7 @@ impl Supervisor {
         self.nozzles = [0.0; 8];
         self.qd_ff = [0.0; NJ];
         self.phase = if self.step >= self.steps().len() {
-            self.status.state = 2;
+            self.status.state = RunState::Done.into();
             set_msg(&mut self.status.msg, "scenario done");
             Phase::Done
         } else {
@@ -382,7 +432,7 @@ impl Supervisor {
             }
         }
         self.last_cycle = Some((t, tick));
-        let stale = est.valid & 7 != 7 || !finite;
+        let stale = est.valid & valid::ALL != valid::ALL || !finite;
         let sigma = (0..3)
             .map(|i| est.var[i][0].max(est.var[i][1]).sqrt())
             .fold(0.0, f64::max);
@@ -418,10 +468,19 @@ impl Supervisor {
         }
         self.status.stamp = est.stamp;
         self.status.step = self.step.min(self.steps().len().saturating_sub(1)) as u32;
-        self.status.primitive = self.steps().get(self.step).map(primitive_code).unwrap_or(7);
+        self.status.primitive = self
+            .steps()
+            .get(self.step)
+            .map_or(Primitive::Wait, primitive_of)
+            .into();
         self.status.progress = self.progress;
         if !self.finished() {
-            self.status.state = u8::from(self.holding);
+            self.status.state = if self.holding {
+                RunState::Holding
+            } else {
+                RunState::Running
+            }
+            .into();
         }
         SupervisorCommand {
             stamp: est.stamp,

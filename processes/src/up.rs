@@ -9,21 +9,23 @@
 //! then the estimator and the PSD acquisition, then the actuator (its last output: valves
 //! closed, joints held), the hardware boundary last, as the testbed's hardware stays on
 //! while the software stops. A dead child is noticed within 20 ms and named with how it
-//! died; its policy restarts it (with `--restarted 1`) or stops the run in that order.
+//! died; its policy restarts it (with `--restarted`) or stops the run in that order.
 //! Every child gets SIGTERM when `float up` dies (PR_SET_PDEATHSIG), so none outlives it.
 
-use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, ExitStatus, Stdio};
 use std::time::{Duration, Instant};
 
 use crate::say;
 use anyhow::{bail, Context};
-use float_shared::ipc::{self, health_state, RigNode, Sub};
 use float_shared::records::folder;
+use float_shared::rig::sys::{self, Signal};
+use float_shared::rig::transport::{self, RigNode, Sub};
 use float_shared::rig::{Boundary, Policy, RigConfig};
 use float_shared::scenario::Scenario;
-use float_shared::wire::{self, services, Health, SupervisorStatus};
+use float_shared::wire::{
+    self, topics, Health, HealthState, Primitive, RunState, SupervisorStatus,
+};
 
 /// Options of `float up`.
 #[derive(Debug, Clone)]
@@ -49,20 +51,7 @@ impl Default for UpOptions {
     }
 }
 
-/// How a run ended.
-#[derive(Debug, Clone, PartialEq)]
-pub enum Outcome {
-    /// The supervisor finished the scenario.
-    Done,
-    /// The supervisor stopped on an error.
-    Failed(String),
-    /// A process died (name, how).
-    Died(String, String),
-    /// Ctrl-C or SIGTERM.
-    Interrupted,
-    /// The wall-time limit passed.
-    TimedOut,
-}
+pub use crate::summary::Outcome;
 
 /// The processes of the set, in start order (the boundary last).
 const CONSUMERS: [&str; 4] = ["actuator", "supervisor", "estimator", "psd"];
@@ -95,7 +84,7 @@ fn spawn(name: &str, bin: &str, rig: &Path, dir: &Path, restarted: bool) -> anyh
     // stops the processes in order (the actuation last).
     std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
     if restarted {
-        cmd.arg("--restarted").arg("1");
+        cmd.arg("--restarted");
     }
     let child = cmd
         .stdin(Stdio::null())
@@ -118,21 +107,11 @@ fn describe(st: ExitStatus) -> String {
     }
 }
 
-fn signal(pid: u32, sig: i32) {
-    extern "C" {
-        fn kill(pid: i32, sig: i32) -> i32;
-    }
-    // SAFETY: kill(2) on a child's pid.
-    unsafe {
-        kill(pid as i32, sig);
-    }
-}
-
 fn stop(p: &mut Proc, grace: Duration) -> String {
     if let Ok(Some(st)) = p.child.try_wait() {
         return describe(st);
     }
-    signal(p.child.id(), 15);
+    sys::send_signal(p.child.id(), Signal::Term);
     let t = Instant::now();
     while t.elapsed() < grace {
         if let Ok(Some(st)) = p.child.try_wait() {
@@ -202,8 +181,8 @@ impl Watch {
 pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome)> {
     let (rig, sc) = check(rig_path).map_err(anyhow::Error::msg)?;
     let rig_abs = std::fs::canonicalize(rig_path)?;
-    let cleaned = ipc::clean_dead_nodes(&rig.domain)?;
-    let alive = ipc::alive_nodes(&rig.domain)?;
+    let cleaned = transport::clean_dead_nodes(&rig.domain)?;
+    let alive = transport::alive_nodes(&rig.domain)?;
     let ours: Vec<&String> = alive.iter().filter(|n| n.as_str() != "float-up").collect();
     if !ours.is_empty() {
         bail!("domain {:?} is in use by live nodes {ours:?}: another rig is running (use another domain)", rig.domain);
@@ -234,7 +213,7 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
     let node = RigNode::new(&rig.domain, "float-up")?;
     let mut watch = Watch {
         health: Vec::new(),
-        status: node.reader::<SupervisorStatus>(services::SUPERVISOR)?,
+        status: node.reader(&topics::SUPERVISOR)?,
         last_status: SupervisorStatus::default(),
     };
     let boundary = match &rig.boundary {
@@ -245,7 +224,7 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
     for n in CONSUMERS.iter().copied().chain(boundary.map(|b| b.0)) {
         watch.health.push((
             n.to_string(),
-            node.reader::<Health>(&services::health(n))?,
+            node.reader(&topics::health(n))?,
             Health::default(),
         ));
     }
@@ -260,7 +239,7 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
                 watch.poll()?;
                 if watch
                     .health(n)
-                    .is_some_and(|h| h.state >= health_state::READY)
+                    .is_some_and(|h| h.state >= HealthState::Ready.into())
                 {
                     break;
                 }
@@ -289,7 +268,7 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
         let mut last_print = Instant::now() - opts.progress_every;
         let mut last_step = u32::MAX;
         loop {
-            if ipc::termination_requested() {
+            if sys::termination_requested() {
                 return Ok(Outcome::Interrupted);
             }
             if opts.max_wall.is_some_and(|m| started.elapsed() > m) {
@@ -326,9 +305,9 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
                 }
             }
             let s = watch.last_status;
-            match s.state {
-                2 => return Ok(Outcome::Done),
-                3 => return Ok(Outcome::Failed(wire::msg(&s.msg))),
+            match s.run_state() {
+                Ok(RunState::Done) => return Ok(Outcome::Done),
+                Ok(RunState::Failed) => return Ok(Outcome::Failed(wire::msg(&s.msg))),
                 _ => {}
             }
             if !opts.quiet && (last_print.elapsed() >= opts.progress_every || s.step != last_step) {
@@ -346,12 +325,16 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
                     "  step {}/{} {:<4} {:>5.1}%  sim t {:>7.2} s  real-time factor {:>6.2}  deadline misses {}{}",
                     s.step + 1,
                     s.n_steps,
-                    primitive_name(s.primitive),
+                    s.step_primitive().map_or("?", Primitive::name),
                     s.progress * 100.0,
                     sim_t,
                     sim_t / wall.max(1e-9),
                     misses,
-                    if s.state == 1 { "  HOLDING" } else { "" }
+                    if s.run_state() == Ok(RunState::Holding) {
+                        "  HOLDING"
+                    } else {
+                        ""
+                    }
                 );
             }
             std::thread::sleep(Duration::from_millis(20));
@@ -377,8 +360,8 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
         .collect();
     drop(watch);
     drop(node);
-    let _ = ipc::clean_dead_nodes(&rig.domain);
-    remove_domain_management(&rig.domain);
+    let _ = transport::clean_dead_nodes(&rig.domain);
+    transport::remove_domain_management(&rig.domain);
     let outcome = result?;
     let summary =
         crate::summary::write(&dir, &sc, &rig, &outcome, wall, &exits, &restarts, &healths)?;
@@ -405,52 +388,14 @@ fn wait_until_safe(watch: &mut Watch, procs: &mut [Proc], limit: Duration) {
             || (alive(procs, "plant")
                 && watch
                     .health("plant")
-                    .is_some_and(|h| h.state == health_state::RUNNING));
+                    .is_some_and(|h| h.health_state() == Ok(HealthState::Running)));
         let safe = watch
             .health("actuator")
-            .is_some_and(|h| h.state == health_state::SAFE);
+            .is_some_and(|h| h.health_state() == Ok(HealthState::Safe));
         if safe || !ticking || !alive(procs, "actuator") {
             return;
         }
         std::thread::sleep(Duration::from_millis(5));
-    }
-}
-
-/// The primitive's name from its status code.
-pub fn primitive_name(code: u8) -> &'static str {
-    ["S", "P", "D", "K", "R", "PDK", "PDR", "wait"]
-        .get(code as usize)
-        .copied()
-        .unwrap_or("?")
-}
-
-/// Writes `text` to `path`, creating it.
-pub fn write_text(path: &Path, text: &str) -> std::io::Result<()> {
-    let mut f = std::fs::File::create(path)?;
-    f.write_all(text.as_bytes())?;
-    f.sync_all()
-}
-
-/// Once no node of the domain is left, removes the small global management segment that
-/// iceoryx2 keeps per domain, so runs in many domains (tests) do not pile them up.
-fn remove_domain_management(domain: &str) {
-    if !ipc::alive_nodes(domain).is_ok_and(|v| v.is_empty()) {
-        return;
-    }
-    if let Ok(dir) = std::fs::read_dir("/dev/shm") {
-        for e in dir.flatten() {
-            let name = e.file_name().to_string_lossy().into_owned();
-            // `<domain><40 hex digits of the config hash>_..global_mgmt`: not another domain
-            // that merely starts with this one's name.
-            let ours = name.strip_prefix(domain).is_some_and(|rest| {
-                rest.len() > 40
-                    && rest.as_bytes()[..40].iter().all(u8::is_ascii_hexdigit)
-                    && !rest.as_bytes()[40].is_ascii_hexdigit()
-            });
-            if ours && name.ends_with(".global_mgmt") {
-                let _ = std::fs::remove_file(e.path());
-            }
-        }
     }
 }
 

@@ -6,14 +6,14 @@
 //! Jacobian of Eq. (31) with the counter-clockwise sign, Eq. (9) with `J_P'^T`, and the
 //! pickup and release maps with their third rows `(0 0 1)`.
 //!
-//! No IPC code lives in the physics modules.
+//! No IPC code lives in the physics modules; the process side (configuration, transport
+//! over iceoryx2, the process runner) is [`rig`], the file records are [`records`].
 
 #![warn(missing_docs)]
 
 pub mod alloc;
 pub mod boundary;
 pub mod geom;
-pub mod ipc;
 pub mod kinematics;
 pub mod model;
 pub mod output;
@@ -26,3 +26,13 @@ pub mod scenario;
 pub mod tomlpath;
 pub mod wire;
 pub mod world;
+
+/// The transport, system calls and timing records under their former name, while the
+/// last callers move to [`rig`].
+#[doc(hidden)]
+pub mod ipc {
+    pub use crate::rig::config::WaitMode;
+    pub use crate::rig::sys::*;
+    pub use crate::rig::timing::*;
+    pub use crate::rig::transport::*;
+}

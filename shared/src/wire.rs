@@ -55,6 +55,224 @@ pub mod services {
     }
 }
 
+/// A service with the payload type it carries: publishers and subscribers opened on a
+/// topic cannot disagree on the type.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Topic<T> {
+    name: std::borrow::Cow<'static, str>,
+    payload: std::marker::PhantomData<fn() -> T>,
+}
+
+impl<T> Topic<T> {
+    /// The topic of the service `name`.
+    pub const fn new(name: &'static str) -> Self {
+        Self {
+            name: std::borrow::Cow::Borrowed(name),
+            payload: std::marker::PhantomData,
+        }
+    }
+
+    /// A topic whose name is made at run time (a process's health, a bench's services).
+    pub fn named(name: String) -> Self {
+        Self {
+            name: std::borrow::Cow::Owned(name),
+            payload: std::marker::PhantomData,
+        }
+    }
+
+    /// The service name.
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+}
+
+/// The rig's topics: the services of [`services`] with their payloads.
+pub mod topics {
+    use super::*;
+
+    /// Raw PSD frames (hardware boundary, driver -> rig).
+    pub const HW_PSD: Topic<PsdFrame> = Topic::new(services::HW_PSD);
+    /// Encoder counts and switches (hardware boundary, driver -> rig).
+    pub const HW_ENCODERS: Topic<EncoderFrame> = Topic::new(services::HW_ENCODERS);
+    /// Valve timings (hardware boundary, rig -> driver).
+    pub const HW_VALVES: Topic<ValveCommand> = Topic::new(services::HW_VALVES);
+    /// Servo, prismatic and gripper commands (hardware boundary, rig -> driver).
+    pub const HW_SERVOS: Topic<ServoCommand> = Topic::new(services::HW_SERVOS);
+    /// Bulb positions, from the PSD acquisition.
+    pub const BULBS: Topic<Bulbs> = Topic::new(services::BULBS);
+    /// State estimates.
+    pub const STATE: Topic<Estimate> = Topic::new(services::STATE);
+    /// Supervisor commands to the actuator.
+    pub const COMMAND: Topic<SupervisorCommand> = Topic::new(services::COMMAND);
+    /// Supervisor status.
+    pub const SUPERVISOR: Topic<SupervisorStatus> = Topic::new(services::SUPERVISOR);
+    /// The supervisor's membership.
+    pub const MEMBERSHIP: Topic<Membership> = Topic::new(services::MEMBERSHIP);
+    /// Plant ground truth.
+    pub const TRUTH: Topic<Truth> = Topic::new(services::TRUTH);
+
+    /// The health of `process`.
+    pub fn health(process: &str) -> Topic<Health> {
+        Topic::named(services::health(process))
+    }
+}
+
+/// A payload that carries a [`Stamp`].
+pub trait Stamped {
+    /// The sample's stamp.
+    fn stamp(&self) -> Stamp;
+}
+
+macro_rules! stamped {
+    ($($t:ty),*) => {$(
+        impl Stamped for $t {
+            fn stamp(&self) -> Stamp {
+                self.stamp
+            }
+        }
+    )*};
+}
+
+stamped!(
+    PsdFrame,
+    EncoderFrame,
+    ValveCommand,
+    ServoCommand,
+    Bulbs,
+    Estimate,
+    SupervisorCommand,
+    SupervisorStatus,
+    Health,
+    Membership,
+    Truth
+);
+
+/// A wire code that names no variant of its enum.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("{what} code {code} is not defined")]
+pub struct UnknownCode {
+    /// Which code.
+    pub what: &'static str,
+    /// The value found.
+    pub code: u8,
+}
+
+macro_rules! wire_code {
+    ($(#[$m:meta])* $name:ident, $what:literal { $($(#[$vm:meta])* $v:ident = $n:literal),* $(,)? }) => {
+        $(#[$m])*
+        #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+        #[repr(u8)]
+        pub enum $name {
+            $($(#[$vm])* $v = $n),*
+        }
+
+        impl TryFrom<u8> for $name {
+            type Error = UnknownCode;
+            fn try_from(code: u8) -> Result<Self, UnknownCode> {
+                match code {
+                    $($n => Ok($name::$v),)*
+                    _ => Err(UnknownCode { what: $what, code }),
+                }
+            }
+        }
+
+        impl From<$name> for u8 {
+            fn from(v: $name) -> u8 {
+                v as u8
+            }
+        }
+    };
+}
+
+wire_code!(
+    /// [`SupervisorStatus::state`].
+    RunState, "supervisor state" {
+        /// Running the scenario.
+        Running = 0,
+        /// Holding (no thrust, joints held): the estimate is stale or too uncertain.
+        Holding = 1,
+        /// The scenario is done.
+        Done = 2,
+        /// The scenario failed.
+        Failed = 3,
+    }
+);
+
+impl RunState {
+    /// Done or failed: the run is over.
+    pub fn ended(self) -> bool {
+        matches!(self, RunState::Done | RunState::Failed)
+    }
+}
+
+wire_code!(
+    /// [`SupervisorStatus::primitive`]: the primitive of the current step.
+    Primitive, "primitive" {
+        /// Self motion.
+        S = 0,
+        /// Propulsion.
+        P = 1,
+        /// Docking.
+        D = 2,
+        /// Pickup.
+        K = 3,
+        /// Release.
+        R = 4,
+        /// Propulsion, docking, pickup.
+        Pdk = 5,
+        /// Propulsion, docking, release.
+        Pdr = 6,
+        /// Drift.
+        Wait = 7,
+    }
+);
+
+impl Primitive {
+    /// The name used in scenarios and records (`S`, `PDK`, `wait`, ...).
+    pub fn name(self) -> &'static str {
+        match self {
+            Primitive::S => "S",
+            Primitive::P => "P",
+            Primitive::D => "D",
+            Primitive::K => "K",
+            Primitive::R => "R",
+            Primitive::Pdk => "PDK",
+            Primitive::Pdr => "PDR",
+            Primitive::Wait => "wait",
+        }
+    }
+}
+
+wire_code!(
+    /// [`Health::state`].
+    HealthState, "health state" {
+        /// Setting up.
+        Starting = 0,
+        /// Every port created; waiting for data.
+        Ready = 1,
+        /// Cycling.
+        Running = 2,
+        /// In its safe state.
+        Safe = 3,
+        /// Stopped cleanly.
+        Stopped = 4,
+        /// Failed.
+        Failed = 5,
+    }
+);
+
+/// The bits of [`Estimate::valid`]: one per system.
+pub mod valid {
+    /// The robot system RS.
+    pub const RS: u32 = 1;
+    /// The material table system MS.
+    pub const MS: u32 = 2;
+    /// The assembly table system AS.
+    pub const AS: u32 = 4;
+    /// All three.
+    pub const ALL: u32 = RS | MS | AS;
+}
+
 /// The hardware tick a sample derives from, and when it was sent.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend)]
 #[type_name("float::Stamp::v1")]
@@ -286,6 +504,18 @@ impl Default for SupervisorStatus {
     }
 }
 
+impl SupervisorStatus {
+    /// The supervisor's state ([`SupervisorStatus::state`]).
+    pub fn run_state(&self) -> Result<RunState, UnknownCode> {
+        RunState::try_from(self.state)
+    }
+
+    /// The primitive of the current step ([`SupervisorStatus::primitive`]).
+    pub fn step_primitive(&self) -> Result<Primitive, UnknownCode> {
+        Primitive::try_from(self.primitive)
+    }
+}
+
 /// Health of one process on `float/<process>/health`.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
 #[type_name("float::Health::v1")]
@@ -311,6 +541,13 @@ pub struct Health {
     pub _pad: [u8; 7],
     /// A short message (UTF-8, NUL padded).
     pub msg: [u8; 96],
+}
+
+impl Health {
+    /// The process's state ([`Health::state`]).
+    pub fn health_state(&self) -> Result<HealthState, UnknownCode> {
+        HealthState::try_from(self.state)
+    }
 }
 
 impl Default for Health {

@@ -20,11 +20,13 @@ use std::os::unix::net::UnixDatagram;
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
-use float_shared::ipc::{self, RigNode, WaitMode};
-use float_shared::wire::Estimate;
+use float_shared::rig::sys;
+use float_shared::rig::transport::RigNode;
+use float_shared::rig::WaitMode;
+use float_shared::wire::{Estimate, Topic};
 
 /// The service of the iceoryx2 hop.
-const SERVICE: &str = "float/bench/hop";
+const SERVICE: Topic<Estimate> = Topic::new("float/bench/hop");
 /// The bytes of one sample (as the iceoryx2 payload).
 const SIZE: usize = std::mem::size_of::<Estimate>();
 /// The end marker's sequence number.
@@ -110,17 +112,17 @@ fn parse() -> Args {
 }
 
 fn main() {
-    ipc::die_with_parent();
-    ipc::install_termination_handler();
+    sys::die_with_parent();
+    sys::install_termination_handler();
     let a = parse();
     if let Some(c) = a.cpu {
-        if let Err(e) = ipc::pin_to_cpu(c) {
+        if let Err(e) = sys::pin_to_cpu(c) {
             eprintln!("bench_peer: pin to CPU {c}: {e}");
             std::process::exit(1);
         }
     }
     if a.fifo > 0 {
-        if let Err(e) = ipc::lock_memory().and_then(|_| ipc::set_fifo(a.fifo)) {
+        if let Err(e) = sys::lock_memory().and_then(|_| sys::set_fifo(a.fifo)) {
             eprintln!("bench_peer: SCHED_FIFO {}: {e}", a.fifo);
             std::process::exit(1);
         }
@@ -142,7 +144,7 @@ fn pace(a: &Args, mut send: impl FnMut(u64, u64) -> anyhow::Result<()>) -> anyho
     let period = Duration::from_secs_f64(1.0 / a.rate);
     let start = Instant::now();
     for k in 0..a.count {
-        if ipc::termination_requested() {
+        if sys::termination_requested() {
             break;
         }
         let due = start + period * k as u32;
@@ -150,19 +152,19 @@ fn pace(a: &Args, mut send: impl FnMut(u64, u64) -> anyhow::Result<()>) -> anyho
         if due > now {
             std::thread::sleep(due - now);
         }
-        send(k, ipc::now_ns())?;
+        send(k, sys::now_ns())?;
     }
     // The receiver may have stopped at its count already: the markers may go nowhere.
     for _ in 0..3 {
         std::thread::sleep(Duration::from_millis(20));
-        let _ = send(END, ipc::now_ns());
+        let _ = send(END, sys::now_ns());
     }
     Ok(())
 }
 
 fn send_iox(a: &Args) -> anyhow::Result<()> {
     let node = RigNode::new(&a.domain, "bench-send")?.with_wait(a.wait, a.spin);
-    let p = node.publisher::<Estimate>(SERVICE)?;
+    let p = node.publisher(&SERVICE)?;
     pace(a, |k, now| {
         let mut m = Estimate::default();
         m.stamp.tick = k;
@@ -220,16 +222,16 @@ fn give_up(a: &Args) -> Instant {
 
 fn recv_iox(a: &Args) -> anyhow::Result<()> {
     let node = RigNode::new(&a.domain, "bench-recv")?.with_wait(a.wait, a.spin);
-    let s = node.subscriber::<Estimate>(SERVICE)?;
+    let s = node.subscriber(&SERVICE)?;
     let mut rec = Record::new(a);
     ready(a)?;
     let end = give_up(a);
-    'outer: while !ipc::termination_requested() && Instant::now() < end {
+    'outer: while !sys::termination_requested() && Instant::now() < end {
         if !s.wait(Duration::from_millis(100))? {
             continue;
         }
         while let Some(m) = s.try_recv()? {
-            let now = ipc::now_ns();
+            let now = sys::now_ns();
             if rec.got(m.stamp.tick, m.stamp.sent_ns, now) {
                 break 'outer;
             }
@@ -278,7 +280,7 @@ fn recv_uds(a: &Args) -> anyhow::Result<()> {
     let end = give_up(a);
     let mut buf = [0u8; SIZE];
     let r = (|| -> anyhow::Result<()> {
-        while !ipc::termination_requested() && Instant::now() < end {
+        while !sys::termination_requested() && Instant::now() < end {
             let spin_until = match a.wait {
                 WaitMode::Event => None,
                 WaitMode::Spin => Some(Instant::now() + Duration::from_millis(100)),
@@ -286,7 +288,7 @@ fn recv_uds(a: &Args) -> anyhow::Result<()> {
             };
             let mut got = None;
             if let Some(t) = spin_until {
-                while got.is_none() && Instant::now() < t && !ipc::termination_requested() {
+                while got.is_none() && Instant::now() < t && !sys::termination_requested() {
                     got = try_recv(&sock, &mut buf)?;
                     std::hint::spin_loop();
                 }
@@ -308,7 +310,7 @@ fn recv_uds(a: &Args) -> anyhow::Result<()> {
                 };
             }
             let Some(n) = got else { continue };
-            let now = ipc::now_ns();
+            let now = sys::now_ns();
             if n < 16 {
                 continue;
             }

@@ -6,98 +6,49 @@
 //! supervisor status of tick k-1 arrived before the hardware advanced to tick k, so the
 //! inputs of every update are fixed by the tick: lockstep runs are deterministic.
 //!
-//! Started again by `float up` after a crash (`--restarted 1`), it knows nothing of the
+//! Started again by `float up` after a crash (`--restarted`), it knows nothing of the
 //! run: it publishes invalid estimates (the supervisor holds) until the supervisor's
 //! membership arrives, then fixes every unit from its bulbs with its rates unknown. Its
 //! record (`estimates.csv`, with the running counts of lost and outlying bulbs) is flushed
 //! every tick; a restarted process appends to it.
 
-use std::time::Duration;
+use std::io::Write;
+use std::process::ExitCode;
 
 use float_processes::estimator::Estimator;
-use float_shared::ipc::{self, health_state, HealthPub, ProcArgs, RigNode, TickLog, TickRecord};
-use float_shared::rig::RigConfig;
-use float_shared::scenario::Scenario;
-use float_shared::wire::{
-    services, Bulbs, EncoderFrame, Estimate, Membership, SupervisorStatus, ValveCommand,
-};
+use float_shared::rig::runner::{self, Cycle, NoExtra, Take};
+use float_shared::rig::sys::now_ns;
+use float_shared::wire::{topics, Estimate, HealthState};
 
-fn main() {
-    ipc::die_with_parent();
-    ipc::install_termination_handler();
-    let args = ProcArgs::parse("estimator");
-    if let Err(e) = run(&args) {
-        eprintln!("estimator: {e:#}");
-        std::process::exit(1);
-    }
-}
-
-fn run(args: &ProcArgs) -> anyhow::Result<()> {
-    let rig = RigConfig::from_file(&args.rig).map_err(anyhow::Error::msg)?;
-    let sc = Scenario::from_file(&rig.resolve(&rig.scenario)).map_err(anyhow::Error::msg)?;
-    let mut est = Estimator::from_rig(&sc, &rig);
-    let restarted = args.extra.iter().any(|(k, v)| k == "restarted" && v == "1");
-    if restarted {
-        est.cold_start();
-    }
-    let node = RigNode::for_process(&rig, "estimator")?;
-    let mut ticks = TickLog::create(&rig, args.run_dir.as_deref(), "estimator")?;
-    let bulbs = node.subscriber::<Bulbs>(services::BULBS)?;
-    let encoders = node.reader::<EncoderFrame>(services::HW_ENCODERS)?;
-    let valves = node.reader::<ValveCommand>(services::HW_VALVES)?;
-    let status = node.reader::<SupervisorStatus>(services::SUPERVISOR)?;
-    let membership = node.reader::<Membership>(services::MEMBERSHIP)?;
-    let state = node.publisher::<Estimate>(services::STATE)?;
-    let mut health = HealthPub::new(&node, "estimator", 10)?;
-    // The estimates, for evaluation against the plant's ground truth.
-    let mut record = match &args.run_dir {
-        Some(d) => {
-            use std::io::Write;
-            let p = d.join("estimates.csv");
-            // A restarted estimator appends to the record of the run.
-            let file = float_shared::output::record_file(&p, restarted)?;
-            let empty = file.metadata()?.len() == 0;
-            let mut f = std::io::BufWriter::new(file);
-            if empty {
-                let mut h = String::from("t,tick,valid");
-                for s in ["rs", "ms", "as"] {
-                    for c in ["x", "y", "theta", "vx", "vy", "omega", "sx", "sy", "stheta"] {
-                        h += &format!(",{s}_{c}");
-                    }
-                }
-                h += ",bulbs_lost,outliers";
-                writeln!(f, "{h}")?;
-            }
-            Some(f)
+fn main() -> ExitCode {
+    runner::run::<NoExtra>("estimator", "estimator", "estimator", |p| {
+        let mut est = Estimator::from_rig(&p.scenario, &p.rig);
+        if p.args.restarted {
+            est.cold_start();
         }
-        None => None,
-    };
-    health.set(health_state::READY, "waiting for bulbs")?;
-    let mut last: Option<u64> = None;
-    let mut members_rejected = 0u64;
-    while !ipc::termination_requested() {
-        if !bulbs.wait(Duration::from_millis(100))? {
-            continue;
-        }
-        while let Some(b) = bulbs.try_recv()? {
-            let t0 = ipc::now_ns();
-            if let Some(l) = last {
-                if b.stamp.tick <= l {
-                    health.health.stale += 1;
-                    continue;
-                }
-                health.health.gaps += b.stamp.tick - l - 1;
-            }
-            last = Some(b.stamp.tick);
+        let bulbs = p.node.subscriber(&topics::BULBS)?;
+        let encoders = p.node.reader(&topics::HW_ENCODERS)?;
+        let valves = p.node.reader(&topics::HW_VALVES)?;
+        let status = p.node.reader(&topics::SUPERVISOR)?;
+        let membership = p.node.reader(&topics::MEMBERSHIP)?;
+        let state = p.node.publisher(&topics::STATE)?;
+        // The estimates, for evaluation against the plant's ground truth.
+        let mut record = match &p.args.run_dir {
+            Some(d) => Some(open_record(&d.join("estimates.csv"), p.args.restarted)?),
+            None => None,
+        };
+        p.set_health(HealthState::Ready, "waiting for bulbs")?;
+        let mut members_rejected = 0u64;
+        p.run_on(&bulbs, Take::Each, |p, b| {
             // The newest membership is the one that holds.
-            if let Some(m) = membership.drain()?.pop() {
+            if let Some(m) = membership.latest()? {
                 match est.take_membership(&m) {
                     Ok(true) => {
                         eprintln!(
                             "estimator: took the supervisor's membership at tick {} (event {})",
                             b.stamp.tick, m.event_seq
                         );
-                        health.set(health_state::RUNNING, "membership from the supervisor")?;
+                        p.set_health(HealthState::Running, "membership from the supervisor")?;
                     }
                     Ok(false) => {}
                     Err(e) => {
@@ -119,53 +70,58 @@ fn run(args: &ProcArgs) -> anyhow::Result<()> {
             for e in encoders.drain()? {
                 est.set_encoders(&e);
             }
-            let mut out = est.update(&b);
-            out.stamp.sent_ns = ipc::now_ns();
+            let mut out = est.update(b);
+            out.stamp.sent_ns = now_ns();
             state.send(out)?;
             if let Some(f) = record.as_mut() {
-                use std::io::Write;
-                write!(
-                    f,
-                    "{},{},{}",
-                    out.stamp.tick_ns as f64 * 1e-9,
-                    out.stamp.tick,
-                    out.valid
-                )?;
-                for i in 0..3 {
-                    for v in out.x[i].iter().chain(out.xd[i].iter()) {
-                        write!(f, ",{v}")?;
-                    }
-                    for v in &out.var[i][..3] {
-                        write!(f, ",{}", v.sqrt())?;
-                    }
-                }
-                let c = est.counters();
-                writeln!(f, ",{},{}", c.bulbs_lost, c.outliers)?;
-                f.flush()?;
+                write_row(f, &out, &est)?;
             }
             let c = *est.counters();
-            let h = &mut health.health;
-            h.stamp = b.stamp;
-            h.cycles += 1;
-            h.rejected = c.rejected + c.outliers + c.encoder_rejected + members_rejected;
-            h.compute_ns = ipc::now_ns() - t0;
-            h.state = health_state::RUNNING;
-            ticks.push(&TickRecord {
-                tick: b.stamp.tick,
-                due_ns: 0,
-                start_ns: t0,
-                recv_ns: t0,
-                sent_ns: out.stamp.sent_ns,
-                compute_ns: out.stamp.sent_ns - t0,
-            })?;
-            health.tick()?;
+            p.health.rejected = c.rejected + c.outliers + c.encoder_rejected + members_rejected;
+            Ok(Cycle::sent(out.stamp.sent_ns))
+        })
+    })
+}
+
+/// Opens `estimates.csv`: a restarted estimator appends to the record of the run.
+fn open_record(
+    path: &std::path::Path,
+    restarted: bool,
+) -> std::io::Result<std::io::BufWriter<std::fs::File>> {
+    let file = float_shared::output::record_file(path, restarted)?;
+    let empty = file.metadata()?.len() == 0;
+    let mut f = std::io::BufWriter::new(file);
+    if empty {
+        let mut h = String::from("t,tick,valid");
+        for s in ["rs", "ms", "as"] {
+            for c in ["x", "y", "theta", "vx", "vy", "omega", "sx", "sy", "stheta"] {
+                h += &format!(",{s}_{c}");
+            }
+        }
+        h += ",bulbs_lost,outliers";
+        writeln!(f, "{h}")?;
+    }
+    Ok(f)
+}
+
+/// One row of `estimates.csv`, flushed.
+fn write_row(f: &mut impl Write, out: &Estimate, est: &Estimator) -> std::io::Result<()> {
+    write!(
+        f,
+        "{},{},{}",
+        out.stamp.tick_ns as f64 * 1e-9,
+        out.stamp.tick,
+        out.valid
+    )?;
+    for i in 0..3 {
+        for v in out.x[i].iter().chain(out.xd[i].iter()) {
+            write!(f, ",{v}")?;
+        }
+        for v in &out.var[i][..3] {
+            write!(f, ",{}", v.sqrt())?;
         }
     }
-    ticks.flush()?;
-    if let Some(mut f) = record {
-        use std::io::Write;
-        f.flush()?;
-    }
-    health.set(health_state::STOPPED, "stopped")?;
-    Ok(())
+    let c = est.counters();
+    writeln!(f, ",{},{}", c.bulbs_lost, c.outliers)?;
+    f.flush()
 }

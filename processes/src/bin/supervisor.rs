@@ -1,180 +1,115 @@
-//! The assembly supervisor process: estimates in, commands and status out.
+//! The assembly supervisor process: estimates in, status, commands and membership out.
 //!
-//! Wakes on each estimate, reads the switches from the encoder frame of the same tick,
-//! runs one control cycle of [`float_processes::supervisor::Supervisor`], publishes its
-//! status (first: the estimator applies announced events on the next tick) and then the
-//! command, then its membership (what a restarted estimator starts from). Writes the step
-//! log to `events.csv` in the run folder, flushed as it is written. A stale or too
-//! uncertain estimate makes it hold (no thrust, joints held), reported on its status. On
-//! SIGTERM/SIGINT it sends a last command that ends the stream (hold, `end = 1`), so the
-//! actuator goes safe at once.
+//! Wakes on each estimate and runs one cycle of [`Supervisor::step`] with the encoder
+//! frames that came (the switches), publishes its status (first: the estimator applies
+//! announced events on the next tick), its command, its membership (what a restarted
+//! estimator starts from), then lets the supervisor re-plan off the latency path. Writes
+//! the step log to `events.csv` in the run folder, flushed as written. On SIGTERM its
+//! last command ends the stream (hold, `end = 1`): the actuator goes safe at once.
 
 use std::io::Write;
-use std::time::Duration;
+use std::process::ExitCode;
 
 use anyhow::Context;
-use float_processes::supervisor::Supervisor;
-use float_shared::ipc::{self, health_state, HealthPub, ProcArgs, RigNode, TickLog, TickRecord};
-use float_shared::rig::RigConfig;
-use float_shared::scenario::Scenario;
-use float_shared::wire::{
-    services, EncoderFrame, Estimate, Membership, SupervisorCommand, SupervisorStatus,
-};
+use float_processes::supervisor::{Supervisor, SupervisorInputs};
+use float_shared::rig::runner::{self, Cycle, NoExtra, Take};
+use float_shared::rig::sys::now_ns;
+use float_shared::wire::{topics, HealthState};
 
-fn main() {
-    ipc::die_with_parent();
-    ipc::install_termination_handler();
-    let args = ProcArgs::parse("supervisor");
-    if let Err(e) = run(&args) {
-        eprintln!("supervisor: {e:#}");
-        std::process::exit(1);
-    }
-}
-
-fn run(args: &ProcArgs) -> anyhow::Result<()> {
-    let rig = RigConfig::from_file(&args.rig).map_err(anyhow::Error::msg)?;
-    let sc = Scenario::from_file(&rig.resolve(&rig.scenario)).map_err(anyhow::Error::msg)?;
-    let node = RigNode::for_process(&rig, "supervisor")?;
-    let mut ticks = TickLog::create(&rig, args.run_dir.as_deref(), "supervisor")?;
-    let state = node.subscriber::<Estimate>(services::STATE)?;
-    let encoders = node.reader::<EncoderFrame>(services::HW_ENCODERS)?;
-    let status_pub = node.publisher::<SupervisorStatus>(services::SUPERVISOR)?;
-    let command = node.publisher::<SupervisorCommand>(services::COMMAND)?;
-    let membership = node.publisher::<Membership>(services::MEMBERSHIP)?;
-    let mut health = HealthPub::new(&node, "supervisor", 10)?;
-    let mut sup = Supervisor::new(&sc, &rig.supervisor, rig.plant.prismatic_s);
-    let mut log = match &args.run_dir {
-        Some(d) => {
-            let p = d.join("events.csv");
-            let mut f = std::io::BufWriter::new(
-                std::fs::File::create(&p).with_context(|| p.display().to_string())?,
-            );
-            writeln!(f, "t,step,primitive,event,rs_vx,rs_vy,rs_omega,ms_vx,ms_vy,ms_omega,as_vx,as_vy,as_omega")?;
-            Some(f)
-        }
-        None => None,
-    };
-    status_pub.send(sup.status())?;
-    health.set(health_state::READY, "waiting for estimates")?;
-    let mut last_enc = EncoderFrame::default();
-    let mut last_tick: Option<u64> = None;
-    let mut reported_end = false;
-    while !ipc::termination_requested() {
-        if !state.wait(Duration::from_millis(100))? {
-            continue;
-        }
-        for e in encoders.drain()? {
-            last_enc = e;
-        }
-        while let Some(est) = state.try_recv()? {
-            let t0 = ipc::now_ns();
-            let h = &mut health.health;
-            if let Some(lt) = last_tick {
-                if est.stamp.tick <= lt {
-                    h.stale += 1;
-                    continue;
-                }
-                h.gaps += est.stamp.tick - lt - 1;
+fn main() -> ExitCode {
+    runner::run::<NoExtra>("supervisor", "supervisor", "supervisor", |p| {
+        let state = p.node.subscriber(&topics::STATE)?;
+        let encoders = p.node.reader(&topics::HW_ENCODERS)?;
+        let status = p.node.publisher(&topics::SUPERVISOR)?;
+        let command = p.node.publisher(&topics::COMMAND)?;
+        let membership = p.node.publisher(&topics::MEMBERSHIP)?;
+        let mut sup = Supervisor::new(&p.scenario, &p.rig.supervisor, p.rig.plant.prismatic_s);
+        let mut log = match &p.args.run_dir {
+            Some(d) => {
+                let path = d.join("events.csv");
+                let f = std::fs::File::create(&path).with_context(|| path.display().to_string())?;
+                let mut f = std::io::BufWriter::new(f);
+                writeln!(f, "t,step,primitive,event,rs_vx,rs_vy,rs_omega,ms_vx,ms_vy,ms_omega,as_vx,as_vy,as_omega")?;
+                Some(f)
             }
-            last_tick = Some(est.stamp.tick);
-            if last_enc.stamp.tick != est.stamp.tick {
-                // The switches must be of the same tick; take what is there and count it.
-                for e in encoders.drain()? {
-                    last_enc = e;
-                }
-                if last_enc.stamp.tick != est.stamp.tick {
-                    h.stale += 1;
-                    if h.stale < 5 {
-                        eprintln!(
-                            "supervisor: estimate of tick {} (sent {}) but switches of tick {} (sent {}), now {}",
-                            est.stamp.tick,
-                            est.stamp.sent_ns,
-                            last_enc.stamp.tick,
-                            last_enc.stamp.sent_ns,
-                            ipc::now_ns()
-                        );
-                    }
-                }
-            }
-            let mut cmd = sup.update(&est, &last_enc);
-            let mut st = sup.status();
-            let now = ipc::now_ns();
+            None => None,
+        };
+        status.send(sup.status())?;
+        p.set_health(HealthState::Ready, "waiting for estimates")?;
+        let mut switches = Vec::new();
+        let mut reported_end = false;
+        p.run_on(&state, Take::Each, |p, est| {
+            encoders.drain_into(&mut switches)?;
+            let out = sup.step(SupervisorInputs {
+                estimate: est,
+                encoders: &switches,
+            });
+            let now = now_ns();
+            let mut st = out.status;
             st.stamp.sent_ns = now;
-            status_pub.send(st)?;
+            status.send(st)?;
+            let mut cmd = out.command;
             cmd.stamp.sent_ns = now;
             command.send(cmd)?;
-            if let Some(m) = sup.membership() {
+            if let Some(m) = out.membership {
                 membership.send(m)?;
             }
             // The command is out: the re-plan it asked for, off the latency path.
             sup.after_command();
-            let h = &mut health.health;
-            h.cycles += 1;
-            h.rejected = sup.rejected();
-            h.stamp = est.stamp;
-            h.compute_ns = ipc::now_ns() - t0;
-            h.state = health_state::RUNNING;
-            ticks.push(&TickRecord {
-                tick: est.stamp.tick,
-                due_ns: 0,
-                start_ns: t0,
-                recv_ns: t0,
-                sent_ns: now,
-                compute_ns: now - t0,
-            })?;
+            if let Some(tick) = out.stale_switches {
+                p.health.stale += 1;
+                if p.health.stale < 5 {
+                    eprintln!(
+                        "supervisor: estimate of tick {} but switches of tick {tick}",
+                        est.stamp.tick
+                    );
+                }
+            }
+            p.health.rejected = sup.rejected();
             if let Some(f) = log.as_mut() {
-                let lines = sup.take_log();
-                let any = !lines.is_empty();
-                for l in lines {
-                    write!(
-                        f,
-                        "{},{},{},{}",
-                        l.t,
-                        l.step,
-                        l.primitive,
-                        l.event.replace(',', ";")
-                    )?;
-                    for x in l.rates.iter().flatten() {
-                        write!(f, ",{x}")?;
-                    }
-                    writeln!(f)?;
-                }
-                if any {
-                    f.flush()?;
-                }
+                write_log(f, &mut sup)?;
             }
             if sup.finished() && !reported_end {
                 reported_end = true;
-                let msg = sup
-                    .failure()
-                    .map(|m| format!("failed: {m}"))
-                    .unwrap_or_else(|| "scenario done".into());
-                health.set(
-                    if sup.failure().is_some() {
-                        health_state::FAILED
-                    } else {
-                        health_state::STOPPED
-                    },
-                    &msg,
-                )?;
-                if let Some(f) = log.as_mut() {
-                    f.flush()?;
-                }
+                let (state, msg) = match sup.failure() {
+                    Some(m) => (HealthState::Failed, format!("failed: {m}")),
+                    None => (HealthState::Stopped, "scenario done".into()),
+                };
+                p.set_health(state, &msg)?;
             }
-            health.tick()?;
+            Ok(Cycle::sent(now))
+        })?;
+        // The end of the command stream: the actuator holds safe at once.
+        let mut last = sup.final_command();
+        last.stamp.sent_ns = now_ns();
+        command.send(last)?;
+        if let Some(mut f) = log {
+            f.flush()?;
         }
+        p.set_health(HealthState::Stopped, "stopped: command stream ended (hold)")?;
+        Ok(())
+    })
+}
+
+/// Appends the supervisor's new log lines to `events.csv`, flushed.
+fn write_log(f: &mut impl Write, sup: &mut Supervisor) -> std::io::Result<()> {
+    let lines = sup.take_log();
+    for l in &lines {
+        write!(
+            f,
+            "{},{},{},{}",
+            l.t,
+            l.step,
+            l.primitive,
+            l.event.replace(',', ";")
+        )?;
+        for x in l.rates.iter().flatten() {
+            write!(f, ",{x}")?;
+        }
+        writeln!(f)?;
     }
-    // The end of the command stream: the actuator holds safe at once.
-    let mut last = sup.final_command();
-    last.stamp.sent_ns = ipc::now_ns();
-    command.send(last)?;
-    if let Some(mut f) = log {
+    if !lines.is_empty() {
         f.flush()?;
     }
-    ticks.flush()?;
-    health.set(
-        health_state::STOPPED,
-        "stopped: command stream ended (hold)",
-    )?;
     Ok(())
 }

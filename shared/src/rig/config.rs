@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use crate::psd::PsdOptics;
+use crate::rig::sys::cpu_list_text;
 
 /// How the plant's ticks are timed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
@@ -300,7 +301,7 @@ impl Default for Processes {
 /// [`TimingConfig::placement`] is applied in.
 pub const PIPELINE: [&str; 5] = ["plant", "psd", "estimator", "supervisor", "actuator"];
 
-/// How a process waits for its next input ([`crate::ipc::Sub::wait`]).
+/// How a process waits for its next input ([`crate::rig::transport::Sub::wait`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
 pub enum WaitMode {
@@ -399,29 +400,6 @@ impl Placement {
     }
 }
 
-/// `0-3,6` style text of a CPU set.
-pub fn cpu_list_text(cpus: &[usize]) -> String {
-    let mut parts: Vec<String> = Vec::new();
-    let mut i = 0;
-    while i < cpus.len() {
-        let mut j = i;
-        while j + 1 < cpus.len() && cpus[j + 1] == cpus[j] + 1 {
-            j += 1;
-        }
-        parts.push(if j > i {
-            format!("{}-{}", cpus[i], cpus[j])
-        } else {
-            cpus[i].to_string()
-        });
-        i = j + 1;
-    }
-    if parts.is_empty() {
-        "none".into()
-    } else {
-        parts.join(",")
-    }
-}
-
 fn d_hybrid_spin_us() -> f64 {
     50.0
 }
@@ -509,7 +487,7 @@ impl Default for TimingConfig {
 impl TimingConfig {
     /// The CPU `process` is pinned to on this host, if any.
     pub fn cpu_of(&self, process: &str) -> Result<Option<usize>, String> {
-        let Some(cpus) = self.placement.resolve(&crate::ipc::allowed_cpus())? else {
+        let Some(cpus) = self.placement.resolve(&crate::rig::sys::allowed_cpus())? else {
             return Ok(None);
         };
         Ok(PIPELINE.iter().position(|p| *p == process).map(|i| cpus[i]))
@@ -777,7 +755,7 @@ impl RigConfig {
                     .into(),
             );
         }
-        if let Err(e) = t.placement.resolve(&crate::ipc::allowed_cpus()) {
+        if let Err(e) = t.placement.resolve(&crate::rig::sys::allowed_cpus()) {
             out.push(format!("timing.placement: {e}"));
         }
         out

@@ -1,0 +1,254 @@
+//! The operating system calls of the rig, through `libc`: the monotonic clock, the
+//! termination flag set by SIGINT and SIGTERM, dying with the parent, CPU affinity,
+//! `SCHED_FIFO` and locked memory, and signals to other processes.
+//!
+//! Linux only (`prctl`, `sched_setaffinity`): the rig runs on Linux hosts.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+/// A system call that failed, with what was asked.
+#[derive(Debug, thiserror::Error)]
+#[error("{what}: {source}")]
+pub struct SysError {
+    /// What was asked.
+    pub what: String,
+    /// The error the kernel gave.
+    pub source: std::io::Error,
+}
+
+fn check(r: libc::c_int, what: impl FnOnce() -> String) -> Result<(), SysError> {
+    if r == 0 {
+        Ok(())
+    } else {
+        Err(SysError {
+            what: what(),
+            source: std::io::Error::last_os_error(),
+        })
+    }
+}
+
+/// Monotonic time (ns) on this host (`CLOCK_MONOTONIC`): the clock of every `sent_ns`
+/// and of the realtime plant's ticks, shared by all processes of one host.
+pub fn now_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: clock_gettime writes one timespec into the valid memory it is given;
+    // CLOCK_MONOTONIC always exists on Linux, so it cannot fail.
+    unsafe {
+        libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts);
+    }
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+/// CPU time this thread has used (ns, `CLOCK_THREAD_CPUTIME_ID`): what a cycle cost
+/// in compute, without the time it was preempted.
+pub fn thread_cpu_ns() -> u64 {
+    let mut ts = libc::timespec {
+        tv_sec: 0,
+        tv_nsec: 0,
+    };
+    // SAFETY: as in `now_ns`; the thread CPU clock exists on Linux.
+    unsafe {
+        libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts);
+    }
+    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+}
+
+static TERMINATE: AtomicBool = AtomicBool::new(false);
+
+extern "C" fn on_signal(_sig: libc::c_int) {
+    TERMINATE.store(true, Ordering::SeqCst);
+}
+
+/// Installs handlers for SIGINT and SIGTERM that set the termination flag (and nothing
+/// else: the process stops at its next check of [`termination_requested`]).
+pub fn install_termination_handler() {
+    for sig in [libc::SIGINT, libc::SIGTERM] {
+        // SAFETY: the handler only stores to an atomic, which is async-signal-safe; the
+        // sigaction struct is fully initialised (zeroed, then the handler and flags set).
+        // SA_RESTART is not set, so a blocking wait returns EINTR and the caller sees the
+        // flag at once.
+        unsafe {
+            let mut sa: libc::sigaction = std::mem::zeroed();
+            sa.sa_sigaction = on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t;
+            libc::sigemptyset(&mut sa.sa_mask);
+            libc::sigaction(sig, &sa, std::ptr::null_mut());
+        }
+    }
+}
+
+/// Whether SIGINT or SIGTERM was received.
+pub fn termination_requested() -> bool {
+    TERMINATE.load(Ordering::SeqCst)
+}
+
+/// Sets the termination flag, as SIGTERM would.
+pub fn request_termination() {
+    TERMINATE.store(true, Ordering::SeqCst);
+}
+
+/// Asks the kernel to send SIGTERM to this process when its parent dies, so no process of
+/// the rig outlives `float up`. Call first thing in `main`.
+pub fn die_with_parent() {
+    // SAFETY: prctl(PR_SET_PDEATHSIG) only sets a flag of this process; getppid cannot fail.
+    unsafe {
+        libc::prctl(
+            libc::PR_SET_PDEATHSIG,
+            libc::SIGTERM as libc::c_ulong,
+            0,
+            0,
+            0,
+        );
+        if libc::getppid() == 1 {
+            // The parent died before the flag was set.
+            request_termination();
+        }
+    }
+}
+
+/// Signals a process may be sent by [`send_signal`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Signal {
+    /// Ask to stop (the rig's processes stop in order on it).
+    Term,
+    /// Kill at once.
+    Kill,
+}
+
+/// Sends `sig` to process `pid`; false if there is no such process (it already ended).
+pub fn send_signal(pid: u32, sig: Signal) -> bool {
+    let s = match sig {
+        Signal::Term => libc::SIGTERM,
+        Signal::Kill => libc::SIGKILL,
+    };
+    let Ok(pid) = libc::pid_t::try_from(pid) else {
+        return false;
+    };
+    // SAFETY: kill(2) with a pid and a signal number has no memory effects.
+    unsafe { libc::kill(pid, s) == 0 }
+}
+
+/// The CPUs this thread may run on, ascending (all of 0..N if the kernel does not say).
+pub fn allowed_cpus() -> Vec<usize> {
+    // SAFETY: a zeroed cpu_set_t is an empty set; the kernel writes at most its size.
+    let (r, set) = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        let r = libc::sched_getaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &mut set);
+        (r, set)
+    };
+    if r != 0 {
+        let n = std::thread::available_parallelism().map_or(1, |n| n.get());
+        return (0..n).collect();
+    }
+    (0..libc::CPU_SETSIZE as usize)
+        // SAFETY: CPU_ISSET reads the set within its size.
+        .filter(|&c| unsafe { libc::CPU_ISSET(c, &set) })
+        .collect()
+}
+
+/// Pins the calling thread to `cpu` (threads it starts later inherit it).
+pub fn pin_to_cpu(cpu: usize) -> Result<(), SysError> {
+    if cpu >= libc::CPU_SETSIZE as usize {
+        return Err(SysError {
+            what: format!("pin to CPU {cpu}"),
+            source: std::io::Error::new(std::io::ErrorKind::InvalidInput, "CPU out of range"),
+        });
+    }
+    // SAFETY: the set is initialised empty, one bit is set within its size, and the
+    // kernel only reads it.
+    let r = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+    };
+    check(r, || format!("pin to CPU {cpu}"))
+}
+
+/// Puts the calling thread under `SCHED_FIFO` at `priority` (1-99); threads it starts
+/// later inherit it.
+pub fn set_fifo(priority: u8) -> Result<(), SysError> {
+    let param = libc::sched_param {
+        sched_priority: libc::c_int::from(priority),
+    };
+    // SAFETY: sched_setscheduler reads the valid parameter it is given.
+    let r = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+    check(r, || format!("SCHED_FIFO at priority {priority}"))
+}
+
+/// Locks the process's current and future memory in RAM (`mlockall`).
+pub fn lock_memory() -> Result<(), SysError> {
+    // SAFETY: mlockall takes flags only.
+    let r = unsafe { libc::mlockall(libc::MCL_CURRENT | libc::MCL_FUTURE) };
+    check(r, || "mlockall".into())
+}
+
+/// `0-3,6` style text of a CPU set.
+pub fn cpu_list_text(cpus: &[usize]) -> String {
+    let mut parts: Vec<String> = Vec::new();
+    let mut i = 0;
+    while i < cpus.len() {
+        let mut j = i;
+        while j + 1 < cpus.len() && cpus[j + 1] == cpus[j] + 1 {
+            j += 1;
+        }
+        parts.push(if j > i {
+            format!("{}-{}", cpus[i], cpus[j])
+        } else {
+            cpus[i].to_string()
+        });
+        i = j + 1;
+    }
+    if parts.is_empty() {
+        "none".into()
+    } else {
+        parts.join(",")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn this_thread_can_be_pinned_to_a_cpu_it_may_use() {
+        let cpus = allowed_cpus();
+        assert!(!cpus.is_empty());
+        // In a thread of its own, so the test harness's other threads keep their CPUs.
+        let c = cpus[cpus.len() - 1];
+        let got = std::thread::spawn(move || {
+            pin_to_cpu(c).unwrap();
+            allowed_cpus()
+        })
+        .join()
+        .unwrap();
+        assert_eq!(got, vec![c]);
+        assert!(pin_to_cpu(5000).is_err());
+    }
+
+    #[test]
+    fn the_clocks_move_forward() {
+        let (a, ca) = (now_ns(), thread_cpu_ns());
+        let mut x = 0u64;
+        for i in 0..200_000u64 {
+            x = x.wrapping_mul(31).wrapping_add(i);
+        }
+        std::hint::black_box(x);
+        assert!(now_ns() > a);
+        assert!(thread_cpu_ns() > ca);
+    }
+
+    #[test]
+    fn cpu_lists_read_as_ranges() {
+        assert_eq!(cpu_list_text(&[0, 1, 2, 3, 6]), "0-3,6");
+        assert_eq!(cpu_list_text(&[]), "none");
+        assert_eq!(cpu_list_text(&[5]), "5");
+    }
+
+    #[test]
+    fn a_signal_to_no_process_says_so() {
+        // pid_t max is 2^22 on Linux by default; a pid beyond i32 cannot exist.
+        assert!(!send_signal(u32::MAX, Signal::Term));
+    }
+}

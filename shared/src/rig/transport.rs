@@ -1,0 +1,407 @@
+//! The rig's thin layer over iceoryx2: nodes in a domain, publishers that wake their
+//! subscribers, subscribers that can wait for arrival, and the clean-up of dead nodes.
+//!
+//! Every data service `S` has a companion event service `S.ready`: a [`Pub`] notifies it
+//! after each send, and a [`Sub`] can block on it, so processes wake on arrival instead of
+//! spinning. Service settings (buffer, history) are fixed per service here, in one place,
+//! so publishers and subscribers always agree. Ports are opened on a typed
+//! [`Topic`](crate::wire::Topic), so both ends agree on the payload type too (iceoryx2
+//! also refuses a mismatch by the payload's versioned type name).
+//!
+//! How a [`Sub`] waits is the node's [`WaitMode`] (the rig's `[timing] wait`): `event`
+//! blocks on the notification, `spin` busy-polls, `hybrid` spins a short while and then
+//! blocks. Publishers notify in every mode (a blocking subscriber may listen).
+
+use std::time::{Duration, Instant};
+
+use iceoryx2::config::Config;
+use iceoryx2::node::NodeState;
+use iceoryx2::port::listener::Listener;
+use iceoryx2::port::notifier::Notifier;
+use iceoryx2::port::publisher::Publisher;
+use iceoryx2::port::subscriber::Subscriber;
+use iceoryx2::prelude::*;
+
+use crate::rig::config::WaitMode;
+use crate::rig::sys::termination_requested;
+use crate::wire::Topic;
+
+/// An error of the IPC layer, with what was being done.
+#[derive(Debug, thiserror::Error)]
+#[error("{what}: {msg}")]
+pub struct IpcError {
+    /// What was being done.
+    pub what: String,
+    /// The underlying error.
+    pub msg: String,
+}
+
+fn err(what: impl Into<String>, e: impl std::fmt::Debug) -> IpcError {
+    IpcError {
+        what: what.into(),
+        msg: format!("{e:?}"),
+    }
+}
+
+/// The iceoryx2 config of a domain: the prefix separates rigs and tests.
+pub fn domain_config(domain: &str) -> Result<Config, IpcError> {
+    let mut cfg = Config::default();
+    cfg.global.prefix =
+        FileName::new(domain.as_bytes()).map_err(|e| err(format!("domain {domain:?}"), e))?;
+    Ok(cfg)
+}
+
+/// A payload the transport can carry.
+pub trait Payload: std::fmt::Debug + ZeroCopySend + Copy + 'static {}
+impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Payload for T {}
+
+/// A node of the rig.
+pub struct RigNode {
+    node: Node<ipc::Service>,
+    wait: WaitMode,
+    spin: Duration,
+}
+
+/// How many samples a subscriber buffers, and the history a late subscriber gets.
+fn qos(service: &str) -> (usize, usize) {
+    if service.ends_with("/health") || service == crate::wire::services::SUPERVISOR {
+        (4, 1)
+    } else {
+        (64, 0)
+    }
+}
+
+impl RigNode {
+    /// Creates the node `name` in `domain`. Signals are left to the process.
+    pub fn new(domain: &str, name: &str) -> Result<Self, IpcError> {
+        set_log_level(LogLevel::Warn);
+        let cfg = domain_config(domain)?;
+        let node_name = NodeName::new(name).map_err(|e| err(format!("node name {name:?}"), e))?;
+        let node = NodeBuilder::new()
+            .name(&node_name)
+            .config(&cfg)
+            .signal_handling_mode(SignalHandlingMode::Disabled)
+            .create::<ipc::Service>()
+            .map_err(|e| err(format!("create node {name} in domain {domain}"), e))?;
+        Ok(Self {
+            node,
+            wait: WaitMode::Event,
+            spin: Duration::ZERO,
+        })
+    }
+
+    /// Ports created from now on wait with `mode` (`spin`: spin time of `hybrid`).
+    pub fn with_wait(mut self, mode: WaitMode, spin: Duration) -> Self {
+        self.wait = mode;
+        self.spin = spin;
+        self
+    }
+
+    fn events(
+        &self,
+        service: &str,
+    ) -> Result<iceoryx2::service::port_factory::event::PortFactory<ipc::Service>, IpcError> {
+        let name = crate::wire::services::ready(service);
+        let sn = ServiceName::new(&name).map_err(|e| err(format!("service {name}"), e))?;
+        self.node
+            .service_builder(&sn)
+            .event()
+            .max_listeners(16)
+            .max_notifiers(16)
+            .open_or_create()
+            .map_err(|e| err(format!("open event service {name}"), e))
+    }
+
+    fn data<T: Payload>(
+        &self,
+        service: &str,
+    ) -> Result<
+        iceoryx2::service::port_factory::publish_subscribe::PortFactory<ipc::Service, T, ()>,
+        IpcError,
+    > {
+        let sn = ServiceName::new(service).map_err(|e| err(format!("service {service}"), e))?;
+        let (buffer, history) = qos(service);
+        self.node
+            .service_builder(&sn)
+            .publish_subscribe::<T>()
+            .history_size(history)
+            .subscriber_max_buffer_size(buffer)
+            .enable_safe_overflow(true)
+            .max_publishers(4)
+            .max_subscribers(16)
+            .open_or_create()
+            .map_err(|e| err(format!("open service {service}"), e))
+    }
+
+    /// A publisher on `topic` that wakes its subscribers.
+    pub fn publisher<T: Payload>(&self, topic: &Topic<T>) -> Result<Pub<T>, IpcError> {
+        let service = topic.name();
+        let publisher = self
+            .data::<T>(service)?
+            .publisher_builder()
+            .create()
+            .map_err(|e| err(format!("publisher on {service}"), e))?;
+        let notifier = self
+            .events(service)?
+            .notifier_builder()
+            .create()
+            .map_err(|e| err(format!("notifier on {service}"), e))?;
+        Ok(Pub {
+            publisher,
+            notifier,
+            service: service.to_string(),
+        })
+    }
+
+    /// A subscriber on `topic` that can wait for arrival.
+    pub fn subscriber<T: Payload>(&self, topic: &Topic<T>) -> Result<Sub<T>, IpcError> {
+        let mut s = self.reader(topic)?;
+        s.listener = Some(
+            self.events(topic.name())?
+                .listener_builder()
+                .create()
+                .map_err(|e| err(format!("listener on {}", topic.name()), e))?,
+        );
+        Ok(s)
+    }
+
+    /// A subscriber on `topic` that is only drained, never waited on: it has no
+    /// listener, so publishers wake nobody for it (every notification is a system call on
+    /// the publisher's path). [`Sub::wait`] on it polls.
+    pub fn reader<T: Payload>(&self, topic: &Topic<T>) -> Result<Sub<T>, IpcError> {
+        let service = topic.name();
+        let subscriber = self
+            .data::<T>(service)?
+            .subscriber_builder()
+            .create()
+            .map_err(|e| err(format!("subscriber on {service}"), e))?;
+        Ok(Sub {
+            subscriber,
+            listener: None,
+            wait: self.wait,
+            spin: self.spin,
+            service: service.to_string(),
+        })
+    }
+}
+
+/// A publisher with its wake-up notifier.
+pub struct Pub<T: Payload> {
+    publisher: Publisher<ipc::Service, T, ()>,
+    notifier: Notifier<ipc::Service>,
+    service: String,
+}
+
+impl<T: Payload> Pub<T> {
+    /// Sends a copy of `value` and wakes the subscribers. The notification follows the
+    /// sample, so a spinning subscriber sees the sample before it; it is sent whatever the
+    /// node's wait mode, for subscribers that block (the replay source, tools).
+    pub fn send(&self, value: T) -> Result<(), IpcError> {
+        let sample = self
+            .publisher
+            .loan_uninit()
+            .map_err(|e| err(format!("loan on {}", self.service), e))?;
+        sample
+            .write_payload(value)
+            .send()
+            .map_err(|e| err(format!("send on {}", self.service), e))?;
+        self.notifier
+            .notify()
+            .map_err(|e| err(format!("notify on {}", self.service), e))?;
+        Ok(())
+    }
+
+    /// The service name.
+    pub fn service(&self) -> &str {
+        &self.service
+    }
+}
+
+/// A subscriber with its wake-up listener (none for a [`RigNode::reader`]).
+pub struct Sub<T: Payload> {
+    subscriber: Subscriber<ipc::Service, T, ()>,
+    listener: Option<Listener<ipc::Service>>,
+    wait: WaitMode,
+    spin: Duration,
+    service: String,
+}
+
+impl<T: Payload> Sub<T> {
+    /// The next buffered sample, if any.
+    pub fn try_recv(&self) -> Result<Option<T>, IpcError> {
+        match self.subscriber.receive() {
+            Ok(Some(s)) => Ok(Some(*s)),
+            Ok(None) => Ok(None),
+            Err(e) => Err(err(format!("receive on {}", self.service), e)),
+        }
+    }
+
+    /// Every buffered sample, oldest first.
+    pub fn drain(&self) -> Result<Vec<T>, IpcError> {
+        let mut v = Vec::new();
+        while let Some(s) = self.try_recv()? {
+            v.push(s);
+        }
+        Ok(v)
+    }
+
+    /// Every buffered sample, oldest first, appended to `out` (which is cleared first):
+    /// no allocation once `out` has grown to the usual batch.
+    pub fn drain_into(&self, out: &mut Vec<T>) -> Result<(), IpcError> {
+        out.clear();
+        while let Some(s) = self.try_recv()? {
+            out.push(s);
+        }
+        Ok(())
+    }
+
+    /// The newest buffered sample, the older ones dropped.
+    pub fn latest(&self) -> Result<Option<T>, IpcError> {
+        let mut last = None;
+        while let Some(s) = self.try_recv()? {
+            last = Some(s);
+        }
+        Ok(last)
+    }
+
+    /// The service name.
+    pub fn service(&self) -> &str {
+        &self.service
+    }
+
+    fn has_samples(&self) -> Result<bool, IpcError> {
+        self.subscriber
+            .has_samples()
+            .map_err(|e| err(format!("poll {}", self.service), e))
+    }
+
+    /// Waits until a sample is buffered or `timeout` passes; returns whether one is. How
+    /// it waits is the node's [`WaitMode`]: `event` blocks on the notification, `spin`
+    /// polls until the timeout (or SIGTERM), `hybrid` polls for its spin time, then blocks.
+    pub fn wait(&self, timeout: Duration) -> Result<bool, IpcError> {
+        let deadline = Instant::now() + timeout;
+        match self.wait {
+            WaitMode::Event => self.block(deadline),
+            WaitMode::Spin => self.spin_until(deadline),
+            WaitMode::Hybrid => {
+                if self.spin_until(deadline.min(Instant::now() + self.spin))? {
+                    // Take the notification of this sample too, so the next blocking wait
+                    // does not wake on it.
+                    if let Some(l) = &self.listener {
+                        let _ = l.try_wait(|_| {});
+                    }
+                    return Ok(true);
+                }
+                self.block(deadline)
+            }
+        }
+    }
+
+    /// Polls until a sample is buffered, `deadline` passes or SIGTERM comes.
+    fn spin_until(&self, deadline: Instant) -> Result<bool, IpcError> {
+        loop {
+            if self.has_samples()? {
+                return Ok(true);
+            }
+            if termination_requested() || Instant::now() >= deadline {
+                return Ok(false);
+            }
+            std::hint::spin_loop();
+        }
+    }
+
+    /// Blocks until a sample is buffered or `deadline` passes.
+    ///
+    /// A notification can be left over from a sample already taken with `try_recv`, so a
+    /// wake-up is only believed when a sample is there; otherwise it waits again for the
+    /// rest of the timeout.
+    fn block(&self, deadline: Instant) -> Result<bool, IpcError> {
+        let Some(listener) = &self.listener else {
+            // A reader: poll, sleeping a little in between.
+            loop {
+                if self.has_samples()? {
+                    return Ok(true);
+                }
+                if termination_requested() || Instant::now() >= deadline {
+                    return Ok(false);
+                }
+                std::thread::sleep(Duration::from_micros(200));
+            }
+        };
+        loop {
+            if self.has_samples()? {
+                let _ = listener.try_wait(|_| {});
+                return Ok(true);
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Ok(false);
+            }
+            match listener.timed_wait(|_| {}, left) {
+                Ok(_) => {}
+                // A signal (SIGTERM from `float up`) interrupts the wait: not an error, the
+                // caller checks the termination flag.
+                Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => {
+                    return Ok(false)
+                }
+                Err(e) => return Err(err(format!("wait on {}", self.service), e)),
+            }
+        }
+    }
+}
+
+/// Removes the stale resources of dead nodes in `domain`; returns how many nodes were
+/// cleaned.
+pub fn clean_dead_nodes(domain: &str) -> Result<usize, IpcError> {
+    let cfg = domain_config(domain)?;
+    let mut n = 0;
+    Node::<ipc::Service>::list(&cfg, |state| {
+        if let NodeState::<ipc::Service>::Dead(view) = state {
+            if view.try_remove_stale_resources().is_ok() {
+                n += 1;
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| err(format!("list nodes of domain {domain}"), e))?;
+    Ok(n)
+}
+
+/// Names of the live nodes of `domain`.
+pub fn alive_nodes(domain: &str) -> Result<Vec<String>, IpcError> {
+    let cfg = domain_config(domain)?;
+    let mut v = Vec::new();
+    Node::<ipc::Service>::list(&cfg, |state| {
+        if let NodeState::<ipc::Service>::Alive(view) = state {
+            if let Some(d) = iceoryx2::node::NodeView::details(&view) {
+                v.push(d.name().to_string());
+            }
+        }
+        CallbackProgression::Continue
+    })
+    .map_err(|e| err(format!("list nodes of domain {domain}"), e))?;
+    Ok(v)
+}
+
+/// Once no node of the domain is left, removes the small global management segment that
+/// iceoryx2 keeps per domain, so runs in many domains (tests) do not pile them up.
+pub fn remove_domain_management(domain: &str) {
+    if !alive_nodes(domain).is_ok_and(|v| v.is_empty()) {
+        return;
+    }
+    if let Ok(dir) = std::fs::read_dir("/dev/shm") {
+        for e in dir.flatten() {
+            let name = e.file_name().to_string_lossy().into_owned();
+            // `<domain><40 hex digits of the config hash>_..global_mgmt`: not another domain
+            // that merely starts with this one's name.
+            let ours = name.strip_prefix(domain).is_some_and(|rest| {
+                rest.len() > 40
+                    && rest.as_bytes()[..40].iter().all(u8::is_ascii_hexdigit)
+                    && !rest.as_bytes()[40].is_ascii_hexdigit()
+            });
+            if ours && name.ends_with(".global_mgmt") {
+                let _ = std::fs::remove_file(e.path());
+            }
+        }
+    }
+}
