@@ -14,6 +14,10 @@
 //! - [`Estimator::update`] with the tick's [`Bulbs`] (robot 0, 1; MS 2, 3; AS 4, 5):
 //!   propagates to the frame's time and fuses the bulbs; returns the [`Estimate`].
 //!
+//! [`Estimator::step`] applies all of one cycle's inputs ([`EstimatorInputs`]) by the
+//! estimator process's rules: which membership counts, when statuses are ignored, which
+//! valve commands belong to the interval propagated.
+//!
 //! # The filter
 //!
 //! An extended Kalman filter per rigid unit that uses the dynamics:
@@ -76,7 +80,8 @@
 //! accessors; the rest is split by concern: `filter` (the Kalman algebra), `joints` (the
 //! encoders and joint filters), `thrust` (the valve commands and their impulses),
 //! `membership` (the supervisor's events, dockings and restarts), `propagate` (the
-//! prediction between frames), `measure` (the bulbs and [`Estimator::update`]),
+//! prediction between frames), `measure` (the bulbs and [`Estimator::update`]), `step`
+//! (one cycle's inputs by the process's rules),
 //! `geometry` (the units' and the docked pair's mass geometry) and `output` (the
 //! [`Estimate`] and [`World`] it gives).
 //!
@@ -90,9 +95,11 @@ mod measure;
 mod membership;
 mod output;
 mod propagate;
+mod step;
 mod thrust;
 
 pub use joints::{encoder_counts, joint_angles};
+pub use step::{EstimatorInputs, EstimatorOutputs, MembershipOutcome};
 
 use float_shared::kinematics::NJ;
 use float_shared::model::{ArmId, Model, TableId};
