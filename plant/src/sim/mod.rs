@@ -1,0 +1,550 @@
+//! The plant emulator's simulation: the robot, the two tables and the workpieces on the
+//! granite, driven by valve timings and servo commands, seen through emulated sensors.
+//! A pure library (no IPC): the plant process wraps it.
+//!
+//! # State and integration
+//!
+//! - **Robot**: the 9-DOF forward dynamics of [`crate::dynamics`] (base origin, base
+//!   angle, six joints), RK4. Parts held by a gripper, and a table latched to it, are
+//!   lumped into that arm's link 3 (parallel-axis sums, as
+//!   `float_shared::world::World::robot_inertia` does for parts), which keeps the tree
+//!   dynamics exact: a docked table is just a heavier link 3.
+//! - **Free tables**: rigid bodies of 3 DOF whose mass properties include the workpieces
+//!   in their slots; their motion under the uniform tilt force and the drag is integrated
+//!   in closed form.
+//! - One control period ([`PlantSim::step`]) is `rig.substeps()` physics steps of
+//!   `h = 1 / physics_rate_hz`. Each physics step is integrated with `n` RK4 steps of
+//!   `h / n`, `n >= 1` chosen each period so that the stiffest servo mode stays well
+//!   inside RK4's stability region (`|h s| <= 2` for its roots `s`, see
+//!   [`PlantSim::integration_substeps`]). With the default gains and bare arms the fastest
+//!   root is 3000-4500 1/s (the 0.5 kg link 3 on `kd = 4`): `n = 2` or 3 at 1 kHz; with a
+//!   table on link 3, `n = 1`.
+//!
+//! # Actuators
+//!
+//! - **Joint servos** (an 8-axis motion board, position-velocity mode): each period's
+//!   command `(q_set, qd_ff)` defines a target that moves on at `qd_ff` through the
+//!   period, `q_target(t) = q_set + qd_ff (t - t_cmd)`. The servo's reference `q_ref`
+//!   follows the target at no more than `max_rate` (updated every physics step; linear
+//!   within it, with rate `qd_ref`), and the torque is
+//!   `clamp(kp (q_ref - q) + kd (qd_ref - qd), +-max_torque)`, evaluated at every RK4
+//!   stage. Without rate limiting `q_ref = q_set + qd_ff (t - t_cmd)` and
+//!   `qd_ref = qd_ff`. `hold = 1` holds the joints where they were when the hold began
+//!   (the reference is reset there, bumpless). A command with a non-finite setpoint is
+//!   ignored (the previous target goes on) and counted in [`PlantSim::rejected`].
+//! - **Valves**: valve `k` is commanded open at the period start for `on_ns[k]` (at most
+//!   the period; a valve open to the end of one period and from the start of the next is
+//!   not closed in between). The thrust starts `valve_open_ms` after an open command and
+//!   stops `valve_close_ms` after the close command (a pulse shorter than the difference
+//!   gives nothing), so a single pulse gives `max_thrust (on + close - open)`. Each
+//!   nozzle pushes `max_thrust` along `QuadThruster::nozzle_directions()` while open, at
+//!   its thruster's point, fixed in F0; a physics step applies the time average over the
+//!   step (exact impulse for the step). `Truth.thrust` is the period's average force per
+//!   thruster in F.
+//! - **Prismatic joints**: command 0 up, 1 down; the end-effector moves over
+//!   `prismatic_s`; `EncoderFrame.prismatic` is 1 only when fully down.
+//! - **Grippers**: command 0 open, 1 closed; the reported state follows the command
+//!   [`GRIPPER_DELAY_S`] later. The latch logic below uses the commanded state.
+//!
+//! # Environment
+//!
+//! - **Air-bearing drag** `drag` (1/s): every body feels `-drag m v` at its centre of mass
+//!   and the moment `-drag I omega`, so a free body's velocity field decays as
+//!   `exp(-drag t)`; on the robot this is exactly `-drag g_dot` in the accelerations.
+//! - **Granite tilt** `tilt_deg = [about x, about y]`: a constant force `m a` on every
+//!   body at its centre of mass, `a = g (sin(tilt_y), -sin(tilt_x))` (the surface turned
+//!   by `tilt_x` about +X rises towards +Y, so things slide towards -Y).
+//!
+//! # Latch, pickup, release, join
+//!
+//! For arm `j` whose prismatic joint is fully down and which is not latched:
+//! (a) gripper commanded open and holding nothing, its gripper frame within
+//! `latch_tolerance` and `latch_angle_deg` of the grasp frame of a workpiece resting in a
+//! slot (table pose o slot pose o grasp), or (b) holding parts, one of whose frames is
+//! within tolerance of a free slot frame of a table: **capture**. A table already latched
+//! by the other arm cannot be captured (the chain would close a loop).
+//!
+//! Capture, in three parts:
+//! 1. *Centering*: the latch's cone moves the table (kinematically, a few mm at most) so
+//!    the grasp frame lies exactly on the gripper frame (a) or the slot frame exactly on
+//!    the part's frame (b). Its centre-of-mass velocity and rate are kept.
+//! 2. *Plastic impact*: with the latch rigid, the system is the robot with the table
+//!    lumped into link 3 of arm `j`, coordinates `g` and rates `g_dot+`; before, it was the
+//!    robot (rates `g_dot-`) and the free table (centre-of-mass momentum `p_t = m_t v_t`,
+//!    angular momentum `h_t = I_t omega_t`). The latch's impulse is internal and the
+//!    servos' torques are finite, so the joints are free during the impulse: the impulse
+//!    is orthogonal to the constrained velocity space `u = S g_dot` (`S = [I; J_3]`,
+//!    `J_3` the 3x9 Jacobian of the table's centre of mass and angle as a point of
+//!    link 3), and the generalized momentum projected on it is conserved:
+//!    `M'(g) g_dot+ = M(g) g_dot- + J_3(c_t-)^T (p_t, h_t)`, where `M' = M + J_3^T M_t
+//!    J_3` is the mass matrix with the table in link 3 and `c_t-` the table's centre of
+//!    mass before the centering. Rows 0-2 of a generalized momentum are the total linear
+//!    momentum and the angular momentum about the base origin, so both are conserved
+//!    exactly, the centering included; the kinetic energy cannot increase (it is the
+//!    `M`-orthogonal projection of the velocity; the centering's effect is of the order
+//!    of the offset over the arm's reach times the relative motion). Joint rows: the
+//!    momenta about each joint of what lies beyond it, as before the impact.
+//! 3. *Rigid joint*: the table (with its workpieces) is part of link 3 until the latch
+//!    ends; its pose follows the link. `EncoderFrame.latched` has the arm's bit.
+//!
+//! While latched by (a) with the gripper commanded closed and the prismatic commanded
+//! up: **pickup**, the workpiece moves to the gripper (its pose in link 3 exactly
+//! `gripper o grasp^-1`) and the latch ends. While latched by (b) with the gripper
+//! commanded open and the prismatic commanded up: **release**, the part (and every part
+//! joined to it) moves to the slot (exactly on the slot pose) and the latch ends. Any
+//! other lift (the prismatic commanded up while latched) **unlatches** and leaves the
+//! parts where they were. The table leaves with the velocity it has; no body's velocity
+//! changes.
+//!
+//! When a gripper is commanded open while holding parts (and not latched on a slot), and
+//! a feature of one of them lies within the latch tolerance of a feature of a part the
+//! OTHER gripper holds: **join**. The part snaps to coincidence and its composite becomes
+//! part of the other arm's link-3 load, with the same momentum-conserving projection as
+//! a capture (the composite's momentum re-attached to the other link 3: if the two links
+//! move alike, as at rest, nothing changes). Any other opening leaves the part held (the
+//! jaws keep it) and records a [`PlantEventKind::GripperFault`].
+//!
+//! # Files
+//!
+//! This file holds [`PlantSim`], its construction, [`PlantSim::step`] and the physics
+//! step; `actuators.rs` the valves, servos, prismatic joints and grippers; `latch.rs`
+//! the latches and the events; `frames.rs` the sensor frames, the truth and the
+//! accessors.
+
+mod actuators;
+mod frames;
+mod latch;
+
+pub use latch::{EventBodies, Latch, LatchTarget, PlantEvent, PlantEventKind};
+
+use float_shared::geom::{rotate, Pose, Twist};
+use float_shared::kinematics::{body_frames, RobotInertia, NB, NJ};
+use float_shared::model::{ArmId, MassProps, Model, TableId};
+use float_shared::rig::{PlantConfig, RigConfig};
+use float_shared::scenario::Scenario;
+use float_shared::wire::{ServoCommand, ValveCommand, MAX_BODIES, NOZZLES};
+use float_shared::world::{Owner, RobotState, TableState, World};
+use glam::DVec2;
+
+use crate::dynamics::{
+    forward_dynamics, rk4_step_damped, Axes, DynError, ExternalForce, RobotDynState,
+};
+use crate::sensors::{NoiseRng, PsdSensor};
+use actuators::{Servos, Valve};
+
+/// Standard gravity (m/s^2), for the granite tilt.
+pub const GRAVITY: f64 = 9.80665;
+/// Time from a gripper command to the reported state (s).
+pub const GRIPPER_DELAY_S: f64 = 0.1;
+/// Most workpieces the plant carries: what [`Truth`](float_shared::wire::Truth) has room
+/// for.
+pub const MAX_WORKPIECES: usize = MAX_BODIES - NB - 2;
+/// Most RK4 steps per physics step (servo gains needing more are integrated with this
+/// many, which may be unstable: lower `kd` or raise `physics_rate_hz`).
+pub const MAX_INTEGRATION_SUBSTEPS: usize = 64;
+
+/// Why the simulation cannot be built or advanced.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SimError {
+    /// The rig configuration's rates or plant section have problems (every
+    /// `path: message`, one per line).
+    #[error("rig configuration: {0}")]
+    Rig(String),
+    /// The scenario or the starting world cannot be simulated.
+    #[error("scenario: {0}")]
+    Scenario(String),
+    /// The dynamics failed (a non-finite state or a degenerate mass matrix); the state
+    /// is the one at the start of the failing physics step.
+    #[error("dynamics at t = {t:.4} s: {source}")]
+    Dynamics {
+        /// Simulated time of the failing physics step (s).
+        t: f64,
+        /// What failed.
+        source: DynError,
+    },
+}
+/// The simulation of the whole facility. See the [module documentation](self).
+#[derive(Debug, Clone)]
+pub struct PlantSim {
+    model: Model,
+    cfg: PlantConfig,
+    /// Physics step (s).
+    h: f64,
+    substeps: usize,
+    period_ns: u64,
+    tick: u64,
+    robot: RobotDynState,
+    /// Tables, holders (canonical) and a copy of the robot state (synced every step).
+    world: World,
+    bare: RobotInertia,
+    /// The robot's bodies with held parts and latched tables lumped into link 3.
+    ri: RobotInertia,
+    /// Table systems (table and the parts in its slots) in their table frames.
+    table_mp: [MassProps; 2],
+    latch: [Option<Latch>; 2],
+    valves: [Valve; NOZZLES],
+    servo: Servos,
+    /// Commanded down, per arm.
+    prismatic_cmd: [bool; 2],
+    /// 0 up .. 1 fully down.
+    prismatic_pos: [f64; 2],
+    /// Commanded closed, per arm.
+    grip_cmd: [bool; 2],
+    /// Reported closed, per arm.
+    grip_state: [bool; 2],
+    /// Physics steps until the reported state follows the command.
+    grip_pending: [u32; 2],
+    grip_steps: u32,
+    n_int: usize,
+    n_int_min: usize,
+    n_int_stale: bool,
+    thrust: [[f64; 2]; 2],
+    /// Valve-seconds open over the last tick (sum over the nozzles).
+    open_s: f64,
+    accel_tilt: DVec2,
+    faults: Vec<float_shared::rig::Fault>,
+    psd: PsdSensor,
+    rng: NoiseRng,
+    events: Vec<PlantEvent>,
+    event_bodies: Vec<EventBodies>,
+    rejected: u64,
+}
+
+/// The problems of the rig's rates and plant section, and of a world that the model's
+/// workpieces do not fit.
+fn check_rig_and_world(rig: &RigConfig, model: &Model, world: &World) -> Result<(), SimError> {
+    // Only what the plant uses: the rates and the plant section.
+    let problems: Vec<String> = rig
+        .validate()
+        .into_iter()
+        .filter(|p| {
+            p.starts_with("plant.")
+                || p.starts_with("control_rate_hz")
+                || p.starts_with("physics_rate_hz")
+        })
+        .collect();
+    if !problems.is_empty() {
+        return Err(SimError::Rig(problems.join("\n")));
+    }
+    if model.workpieces.len() > MAX_WORKPIECES {
+        return Err(SimError::Scenario(format!(
+            "{} workpieces: the plant's truth has room for {MAX_WORKPIECES}",
+            model.workpieces.len()
+        )));
+    }
+    if world.holders.len() != model.workpieces.len() {
+        return Err(SimError::Scenario(format!(
+            "the world places {} workpieces, the model has {}",
+            world.holders.len(),
+            model.workpieces.len()
+        )));
+    }
+    Ok(())
+}
+
+/// `phi1 = (1 - e^{-d t}) / d` and `phi2 = (t - phi1) / d`, with their limits at `d = 0`.
+fn drag_factors(d: f64, t: f64) -> (f64, f64) {
+    let x = d * t;
+    if x.abs() < 1e-4 {
+        let phi1 = t * (1.0 - x / 2.0 + x * x / 6.0 - x * x * x / 24.0);
+        let phi2 = t * t * (0.5 - x / 6.0 + x * x / 24.0);
+        (phi1, phi2)
+    } else {
+        let phi1 = -(-x).exp_m1() / d;
+        (phi1, (t - phi1) / d)
+    }
+}
+
+impl PlantSim {
+    /// The plant at the scenario's initial state: every workpiece in its slot, grippers
+    /// open, prismatic joints up, the servos holding the initial posture until the first
+    /// command. The sensor noise is seeded with `rig.seed`.
+    pub fn new(scenario: &Scenario, rig: &RigConfig) -> Result<Self, SimError> {
+        Self::with_world(scenario, rig, World::initial(scenario))
+    }
+
+    /// The plant starting from any state of the facility (a planned instant, a test set-up).
+    /// A docking in `world.dock` becomes a latch of its arm (prismatic down); grippers
+    /// holding a part start closed.
+    pub fn with_world(
+        scenario: &Scenario,
+        rig: &RigConfig,
+        world: World,
+    ) -> Result<Self, SimError> {
+        check_rig_and_world(rig, &scenario.model, &world)?;
+        let model = scenario.model.clone();
+        let h = 1.0 / rig.physics_rate_hz;
+        let p = &rig.plant;
+        let [tx, ty] = p.tilt_deg;
+        let r = &world.robot;
+        let robot = RobotDynState {
+            base: r.base,
+            base_vel: [r.twist.v.x, r.twist.v.y, r.twist.omega],
+            q: r.q,
+            qd: r.qd,
+        };
+        let g = &model.granite;
+        let psd = PsdSensor::new(&p.psd, (g.min + g.max) * 0.5);
+        let servo = Servos::new(&p.servo, robot.q);
+        let mut sim = PlantSim {
+            bare: RobotInertia::bare(&model.robot),
+            ri: RobotInertia::bare(&model.robot),
+            table_mp: [MassProps::default(); 2],
+            model,
+            cfg: p.clone(),
+            h,
+            substeps: rig.substeps(),
+            period_ns: rig.period_ns(),
+            tick: 0,
+            robot,
+            world,
+            latch: [None; 2],
+            valves: [Valve::CLOSED; NOZZLES],
+            servo,
+            prismatic_cmd: [false; 2],
+            prismatic_pos: [0.0; 2],
+            grip_cmd: [false; 2],
+            grip_state: [false; 2],
+            grip_pending: [0; 2],
+            grip_steps: ((GRIPPER_DELAY_S / h).round() as u32).max(1),
+            n_int: 1,
+            n_int_min: 1,
+            n_int_stale: true,
+            thrust: [[0.0; 2]; 2],
+            open_s: 0.0,
+            faults: rig.faults.clone(),
+            accel_tilt: GRAVITY * DVec2::new(ty.to_radians().sin(), -tx.to_radians().sin()),
+            psd,
+            rng: NoiseRng::new(rig.seed),
+            events: Vec::with_capacity(64),
+            event_bodies: Vec::with_capacity(64),
+            rejected: 0,
+        };
+        for arm in ArmId::BOTH {
+            let holds = sim.held_part(arm).is_some();
+            sim.grip_cmd[arm.index()] = holds;
+            sim.grip_state[arm.index()] = holds;
+        }
+        sim.latch_from_dock();
+        sim.refresh_mass_props();
+        sim.sync();
+        forward_dynamics(&sim.model.robot, &sim.ri, &sim.robot, &[0.0; NJ], &[])
+            .map_err(|e| SimError::Scenario(format!("the robot cannot be simulated: {e}")))?;
+        for t in TableId::BOTH {
+            let mp = sim.table_mp[t.index()];
+            if !(mp.mass > 0.0 && mp.inertia > 0.0) {
+                return Err(SimError::Scenario(format!(
+                    "the {} table needs a positive mass and inertia",
+                    t.system_name()
+                )));
+            }
+        }
+        sim.n_int = sim.servo_substeps();
+        sim.n_int_stale = false;
+        Ok(sim)
+    }
+
+    /// Integrates one control period: `substeps` physics steps of `1 / physics_rate_hz`
+    /// with the valve timings and servo, prismatic and gripper commands of this period.
+    /// Then the tick counter advances by one. On error the state is the one at the start
+    /// of the failing physics step.
+    pub fn step(&mut self, valves: &ValveCommand, servos: &ServoCommand) -> Result<(), SimError> {
+        let t0 = self.time();
+        let period = self.period_s();
+        self.apply_servo_command(servos, t0);
+        self.apply_tool_commands(servos, t0);
+        self.apply_valve_command(valves, t0, period);
+        if self.n_int_stale {
+            self.n_int = self.servo_substeps();
+            self.n_int_stale = false;
+        }
+        let mut impulse = [DVec2::ZERO; 2];
+        for n in 0..self.substeps {
+            let ta = t0 + n as f64 * self.h;
+            let tb = t0 + (n + 1) as f64 * self.h;
+            let f = self.physics_step(ta, tb)?;
+            for k in 0..2 {
+                impulse[k] += f[k] * self.h;
+            }
+            if self.n_int_stale {
+                self.n_int = self.servo_substeps();
+                self.n_int_stale = false;
+            }
+        }
+        for (out, i) in self.thrust.iter_mut().zip(impulse) {
+            let f = i / period;
+            *out = [f.x, f.y];
+        }
+        self.open_s = self
+            .valves
+            .iter()
+            .map(|v| v.open_time(t0, t0 + period))
+            .sum();
+        self.tick += 1;
+        Ok(())
+    }
+
+    /// One physics step from `ta` to `tb`; returns each thruster's average force in F.
+    fn physics_step(&mut self, ta: f64, tb: f64) -> Result<[DVec2; 2], SimError> {
+        let h = tb - ta;
+        let robot_model = &self.model.robot;
+        let mut ext = [ExternalForce::default(); 2 + NB];
+        let mut n_ext = 0;
+        let f0 = self.thruster_forces(ta, tb);
+        for (k, th) in robot_model.thrusters().iter().enumerate() {
+            if f0[k] != DVec2::ZERO {
+                ext[n_ext] = ExternalForce::base_fixed(th.position, f0[k]);
+                n_ext += 1;
+            }
+        }
+        if self.accel_tilt != DVec2::ZERO {
+            for b in 0..NB {
+                let mp = &self.ri.bodies[b];
+                ext[n_ext] =
+                    ExternalForce::on_body(b, mp.com, self.accel_tilt * mp.mass, Axes::World);
+                n_ext += 1;
+            }
+        }
+        self.servo.advance(tb, h);
+        let th_a = self.robot.base.theta;
+        let om_a = self.robot.base_vel[2];
+        let hi = h / self.n_int as f64;
+        let servo = &self.servo;
+        let mut s = self.robot;
+        for i in 0..self.n_int {
+            let off = i as f64 * hi;
+            s = rk4_step_damped(
+                robot_model,
+                &self.ri,
+                &s,
+                off,
+                hi,
+                &ext[..n_ext],
+                self.cfg.drag,
+                |tau, st| servo.torque(tau, st),
+            )
+            .map_err(|e| SimError::Dynamics { t: ta, source: e })?;
+        }
+        self.robot = s;
+        let th_b = s.base.theta;
+        // Simpson's rule for the F-frame force of a body-fixed thrust over the step, with
+        // the base angle at mid-step from the cubic Hermite through both ends' angles and
+        // rates (error O(h^4); the plain mean of the ends would be O(h^2)).
+        let th_m = 0.5 * (th_a + th_b) + h * (om_a - s.base_vel[2]) / 8.0;
+        let mut f = [DVec2::ZERO; 2];
+        for k in 0..2 {
+            f[k] = (rotate(th_a, f0[k]) + 4.0 * rotate(th_m, f0[k]) + rotate(th_b, f0[k])) / 6.0;
+        }
+        self.integrate_tables(h);
+        self.advance_tools(h);
+        self.sync();
+        self.latch_logic(tb);
+        Ok(f)
+    }
+
+    /// Free tables: closed-form motion under the tilt force and the drag.
+    fn integrate_tables(&mut self, h: f64) {
+        let d = self.cfg.drag;
+        let (phi1, phi2) = drag_factors(d, h);
+        let decay = (-d * h).exp();
+        let a = self.accel_tilt;
+        for t in TableId::BOTH {
+            if self.latched_table(t).is_some() {
+                continue;
+            }
+            let mp = self.table_mp[t.index()];
+            let ts = &mut self.world.tables[t.index()];
+            let c = ts.pose.transform(mp.com);
+            let v = ts.twist.velocity_at(c - ts.pose.p);
+            let om = ts.twist.omega;
+            let c1 = c + v * phi1 + a * phi2;
+            let v1 = v * decay + a * phi1;
+            let th1 = ts.pose.theta + om * phi1;
+            let om1 = om * decay;
+            let p1 = c1 - rotate(th1, mp.com);
+            ts.pose = Pose { p: p1, theta: th1 };
+            ts.twist = Twist { v: v1, omega: om1 }.shifted(p1 - c1);
+        }
+    }
+
+    /// Recomputes the lumped robot inertia and the table systems from the holders and
+    /// latches.
+    fn refresh_mass_props(&mut self) {
+        let m = &self.model;
+        let mut ri = self.bare;
+        let mut tmp = [m.tables[0].mass_props(), m.tables[1].mass_props()];
+        for (i, wm) in m.workpieces.iter().enumerate() {
+            let rel = self.world.pose_in_owner(i);
+            let props = wm.mass_props().transformed(&rel);
+            match self.world.owner(i) {
+                Owner::Robot(arm) => {
+                    let b = 3 + 3 * arm.index();
+                    ri.bodies[b] = ri.bodies[b].combine(&props);
+                }
+                Owner::Table(t) => tmp[t.index()] = tmp[t.index()].combine(&props),
+            }
+        }
+        for arm in ArmId::BOTH {
+            if let Some(l) = self.latch[arm.index()] {
+                let b = 3 + 3 * arm.index();
+                ri.bodies[b] = ri.bodies[b].combine(&tmp[l.table.index()].transformed(&l.rel));
+            }
+        }
+        self.ri = ri;
+        self.table_mp = tmp;
+        self.n_int_stale = true;
+    }
+
+    /// Updates the world's robot copy and the latched tables' poses and twists.
+    fn sync(&mut self) {
+        let s = &self.robot;
+        self.world.robot = RobotState {
+            base: s.base,
+            twist: s.base_twist(),
+            q: s.q,
+            qd: s.qd,
+        };
+        if self.latch.iter().all(Option::is_none) {
+            return;
+        }
+        let frames = body_frames(&self.model.robot, &s.base, &s.base_twist(), &s.q, &s.qd);
+        for arm in ArmId::BOTH {
+            if let Some(l) = self.latch[arm.index()] {
+                let (lp, lt) = frames[3 + 3 * arm.index()];
+                let pose = lp.compose(&l.rel);
+                self.world.tables[l.table.index()] = TableState {
+                    pose,
+                    twist: lt.shifted(pose.p - lp.p),
+                };
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn drag_factors_are_continuous_at_zero() {
+        let t = 1e-3;
+        let (a0, b0) = drag_factors(0.0, t);
+        assert_eq!((a0, b0), (t, 0.5 * t * t));
+        // Reference: the full series phi_k = t^k sum_n (-x)^n / (n + k)!.
+        let series = |x: f64, k: i32| {
+            let mut term = 1.0 / (1..=k).map(f64::from).product::<f64>();
+            let mut sum = 0.0;
+            for n in 0..30 {
+                sum += term;
+                term *= -x / f64::from(n + k + 1);
+            }
+            sum * t.powi(k)
+        };
+        for d in [1e-3, 0.05, 0.09, 0.11, 2.0, 50.0] {
+            let (a, b) = drag_factors(d, t);
+            let (a_ref, b_ref) = (series(d * t, 1), series(d * t, 2));
+            assert!((a - a_ref).abs() <= 1e-14 * a_ref, "{d}: {a} vs {a_ref}");
+            assert!((b - b_ref).abs() <= 1e-9 * b_ref, "{d}: {b} vs {b_ref}");
+        }
+    }
+}
