@@ -1,0 +1,278 @@
+//! `float bench`: latency of the real process set against bare transports, measured in
+//! one invocation, with the host's stalls told apart from the rig's own cost.
+//!
+//! One run does, in this order, on the same wait strategy and CPU placement:
+//!
+//! 1. **The rig** in `realtime` for `--duration` seconds, started by [`crate::up::up`] from
+//!    a rig file derived from the user's (`bench_rig.toml`: clock, rate, `[timing]` with
+//!    `record = true`), so it is exactly what `float up` runs with that file. Every process
+//!    writes one [`TickRecord`] per tick; they are joined by tick into the end-to-end
+//!    latency (the plant's tick published -> the valve command of that tick taken by the
+//!    plant), each hop (`sent_ns` of a stage -> `sent_ns` of the next, the next stage's
+//!    work included) and its transport part (-> the next stage took the sample), each
+//!    process's compute time and period lateness, and the cycles missed or late.
+//! 2. **Baselines**: a bare one-way hop (`bench_peer`) over the rig's own iceoryx2
+//!    `Pub`/`Sub` and over a Unix datagram socket, paced at the rig's rate, with the same
+//!    wait strategy, on the CPUs of the rig's hops (one pair per kind of hop in the
+//!    placement: same CPU, across CPUs, or unpinned).
+//! 3. **Lockstep**: the L assembly (the rig file's scenario) in `lockstep`, as the tests
+//!    run it; its real-time factor (simulated time / wall time, start-up included).
+//!
+//! Beside all three, a **stall detector** thread per CPU (pinned, `SCHED_FIFO` when
+//! permitted) sleeps 1 ms in a loop and records every oversleep; an oversleep above
+//! `--stall-us` is a host stall, and a late or missed cycle (or a tail sample) that
+//! overlaps one is attributed to the host. Each CPU's busy and steal time of `/proc/stat`
+//! per phase tell how much other work shared the host.
+//!
+//! The folder gets: `summary.csv` (the printed table), `samples.csv` (every raw sample,
+//! `series,ns`), `ticks.csv` (the joined per-tick records), `detector.csv` (every
+//! oversleep), `stalls.csv`, `bench.toml` (the key figures), `report.txt` (the printed
+//! report), `latency_cdf.svg/png`, the
+//! baselines' raw CSV files, and the run folders `rig/` and `lockstep/`.
+//!
+//! The run's phases are here ([`run`]); [`prepare`](fn@prepare) and the derived rig files in
+//! `prepare.rs`, the stall detector in `stalls.rs`, the statistics in `stats.rs`, the
+//! baselines in `baselines.rs`, and the printed report and the files in `report.rs`.
+//!
+//! [`TickRecord`]: float_shared::ipc::TickRecord
+
+mod baselines;
+mod prepare;
+mod report;
+mod stalls;
+mod stats;
+
+pub use prepare::prepare;
+
+use std::path::{Path, PathBuf};
+use std::time::Duration;
+
+use crate::say;
+use anyhow::{bail, Context, Result};
+use float_shared::ipc::WaitMode;
+use float_shared::records::folder;
+use float_shared::rig::RigConfig;
+
+use crate::up::{self, Outcome, UpOptions};
+use baselines::{hop_kinds, run_baselines, HopKind};
+use stalls::{segment, stalls, DetectorLog, Detectors, Segment};
+use stats::{read_ticks, rig_figures, RigFigures, Series, Tick};
+
+/// Ticks left out at the start of the rig run (page faults, cold caches, connections).
+pub const WARMUP_TICKS: u64 = 10;
+
+/// The options of `float bench`.
+#[derive(Debug, Clone)]
+pub struct BenchOptions {
+    /// The rig file (its scenario, domain, process parameters and `[timing]`).
+    pub rig: PathBuf,
+    /// Control rate (Hz); default the rig's `control_rate_hz`.
+    pub rate: Option<f64>,
+    /// Seconds of the realtime rig run.
+    pub duration: f64,
+    /// Seconds of each baseline; default `duration`.
+    pub baseline_duration: Option<f64>,
+    /// Wait strategy; default the rig's `[timing] wait`.
+    pub wait: Option<WaitMode>,
+    /// Placement (`none`, `one-core`, `spread`, a CPU list); default the rig's.
+    pub placement: Option<String>,
+    /// An oversleep of the stall detector above this is a host stall (us).
+    pub stall_us: f64,
+    /// The folder; default `runs/bench-<unix time>`.
+    pub out: Option<PathBuf>,
+    /// Skip the lockstep run.
+    pub skip_lockstep: bool,
+    /// SCHED_FIFO priority (with mlockall) of every process and baseline peer; default
+    /// the rig's `[timing] fifo_priority`.
+    pub fifo: Option<u8>,
+}
+
+/// A checked bench: the derived rig files' contents and what they resolve to.
+pub struct Prepared {
+    opts: BenchOptions,
+    rig: RigConfig,
+    realtime: toml::Table,
+    lockstep: toml::Table,
+    rate: f64,
+    physics: f64,
+    wait: WaitMode,
+    spin_us: f64,
+    placement_text: String,
+    cpus: Option<[usize; 5]>,
+    allowed: Vec<usize>,
+    notes: Vec<String>,
+}
+
+/// What the three phases measured.
+struct Phases {
+    /// How the rig run ended.
+    outcome: Outcome,
+    /// The rig's tick records, joined by tick.
+    ticks: Vec<Tick>,
+    /// Per kind of hop: the iceoryx2 and the Unix socket baselines.
+    bases: Vec<(HopKind, Series, Series)>,
+    /// How the lockstep run ended and its summary, unless skipped.
+    lockstep: Option<(Outcome, toml::Table)>,
+}
+
+/// Everything the report shows: the phases' figures joined with the detector's stalls.
+struct Results {
+    /// The rig's figures.
+    rf: RigFigures,
+    /// Per kind of hop: the iceoryx2 and the Unix socket baselines.
+    bases: Vec<(HopKind, Series, Series)>,
+    /// The kind of each hop of the ring.
+    kind_of: [HopKind; 5],
+    /// How the rig run ended.
+    outcome: Outcome,
+    /// How the lockstep run ended and its summary, unless skipped.
+    lockstep: Option<(Outcome, toml::Table)>,
+    /// The detector threads' oversleeps.
+    logs: Vec<DetectorLog>,
+    /// The phases, with their CPU times.
+    segs: Vec<Segment>,
+    /// The host stalls: (start, end, oversleep, cpu), sorted by start.
+    st: Vec<(u64, u64, u64, usize)>,
+}
+
+/// Runs the bench; returns the folder it wrote.
+pub fn run(pr: &Prepared) -> Result<PathBuf> {
+    let o = &pr.opts;
+    let dir = o
+        .out
+        .clone()
+        .unwrap_or_else(|| crate::up::default_run_dir("bench"));
+    let dir = folder::create_in_place(&dir, folder::Kind::Bench)?;
+    let base_s = o.baseline_duration.unwrap_or(o.duration);
+    let (kind_of, kinds) = hop_kinds(pr.cpus);
+    report::announce(pr, &dir, base_s, &kinds);
+    let (rt_rig, lk_rig) = prepare::write_rig_files(pr, &dir)?;
+    // The detector watches every phase and is stopped whether they succeed or not.
+    let detectors = Detectors::start(
+        &pr.allowed,
+        pr.rig.timing.fifo_priority.saturating_add(1).min(99),
+    );
+    let mut segs = Vec::new();
+    let phases = run_phases(pr, &dir, &rt_rig, &lk_rig, &kinds, base_s, &mut segs);
+    let logs = detectors.finish();
+    let results = judge(pr, phases?, kind_of, logs, segs);
+    report::write_report(pr, &dir, &results)?;
+    Ok(dir)
+}
+
+/// The rig, the baselines and the lockstep run, in this order, each a segment.
+fn run_phases(
+    pr: &Prepared,
+    dir: &Path,
+    rt_rig: &Path,
+    lk_rig: &Path,
+    kinds: &[HopKind],
+    base_s: f64,
+    segs: &mut Vec<Segment>,
+) -> Result<Phases> {
+    let (outcome, ticks) = run_rig(pr, dir, rt_rig, segs)?;
+    let bases = run_baselines(pr, dir, kinds, base_s, segs)?;
+    let lockstep = run_lockstep(pr, dir, lk_rig, segs)?;
+    Ok(Phases {
+        outcome,
+        ticks,
+        bases,
+        lockstep,
+    })
+}
+
+/// Phase 1: the rig in `realtime` through `float up` for the duration; its tick records.
+fn run_rig(
+    pr: &Prepared,
+    dir: &Path,
+    rt_rig: &Path,
+    segs: &mut Vec<Segment>,
+) -> Result<(Outcome, Vec<Tick>)> {
+    let o = &pr.opts;
+    say!("  running the rig ...");
+    let rig_dir = dir.join("rig");
+    let (_, outcome) = segment("rig", segs, || {
+        up::up(
+            rt_rig,
+            &UpOptions {
+                out: Some(rig_dir.clone()),
+                // Start-up (about 0.3 s here), warm-up and the duration measured.
+                max_wall: Some(Duration::from_secs_f64(
+                    o.duration + (WARMUP_TICKS + 5) as f64 / pr.rate + 2.0,
+                )),
+                quiet: true,
+                ..Default::default()
+            },
+        )
+    })?;
+    if outcome == Outcome::Interrupted {
+        bail!("interrupted");
+    }
+    let ticks = read_ticks(&rig_dir)?;
+    Ok((outcome, ticks))
+}
+
+/// Phase 3: the lockstep L assembly, unless skipped; how it ended and its summary.
+fn run_lockstep(
+    pr: &Prepared,
+    dir: &Path,
+    lk_rig: &Path,
+    segs: &mut Vec<Segment>,
+) -> Result<Option<(Outcome, toml::Table)>> {
+    let o = &pr.opts;
+    let lockstep = if o.skip_lockstep {
+        None
+    } else {
+        say!("  lockstep L assembly ...");
+        let lk_dir = dir.join("lockstep");
+        let (_, oc) = segment("lockstep", segs, || {
+            up::up(
+                lk_rig,
+                &UpOptions {
+                    out: Some(lk_dir.clone()),
+                    max_wall: Some(Duration::from_secs(600)),
+                    quiet: true,
+                    ..Default::default()
+                },
+            )
+        })?;
+        if oc == Outcome::Interrupted {
+            bail!("interrupted");
+        }
+        Some((oc, run_summary(&lk_dir)?))
+    };
+    Ok(lockstep)
+}
+
+/// A run folder's `summary.toml`.
+fn run_summary(dir: &Path) -> Result<toml::Table> {
+    let p = dir.join("summary.toml");
+    let text = std::fs::read_to_string(&p).with_context(|| p.display().to_string())?;
+    text.parse::<toml::Table>()
+        .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))
+}
+
+/// The rig's figures of the measured ticks, with the detector's host stalls.
+fn judge(
+    pr: &Prepared,
+    phases: Phases,
+    kind_of: [HopKind; 5],
+    logs: Vec<DetectorLog>,
+    segs: Vec<Segment>,
+) -> Results {
+    let o = &pr.opts;
+    let threshold = (o.stall_us * 1e3) as u64;
+    let st = stalls(&logs, threshold);
+    let count = (o.duration * pr.rate).round().max(1.0) as u64;
+    let rf = rig_figures(phases.ticks, count, pr.rig.period_ns(), &st);
+    Results {
+        rf,
+        bases: phases.bases,
+        kind_of,
+        outcome: phases.outcome,
+        lockstep: phases.lockstep,
+        logs,
+        segs,
+        st,
+    }
+}

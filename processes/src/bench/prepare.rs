@@ -1,0 +1,241 @@
+//! The preparation of `float bench`: the options and the rig file checked, and the two
+//! rig files derived from the user's (`bench_rig.toml`, the realtime rig with `[timing]
+//! record = true`; `lockstep_rig.toml`, the lockstep run), checked as the processes will
+//! check them, then written into the bench's folder.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use float_shared::ipc::{self, WaitMode};
+use float_shared::records::folder;
+use float_shared::rig::{Boundary, Placement, RigConfig};
+
+use super::{BenchOptions, Prepared};
+use crate::up;
+
+/// `p` made absolute (as given when that fails).
+fn abs_string(p: &Path) -> String {
+    std::fs::canonicalize(p)
+        .unwrap_or_else(|_| p.to_path_buf())
+        .display()
+        .to_string()
+}
+
+/// Checks the options and the rig file and derives the bench's rig files; errors are bad
+/// input (exit code 2).
+pub fn prepare(opts: &BenchOptions) -> Result<Prepared, String> {
+    let file = opts.rig.display().to_string();
+    let (rig, _) = up::check(&opts.rig)?;
+    let rate = check_options(opts, &rig, &file)?;
+    let mut notes = Vec::new();
+    let physics = physics_rate(&rig, rate, &mut notes);
+    let base = base_table(opts, &rig, &file)?;
+    let wait = opts.wait.unwrap_or(rig.timing.wait);
+    let fifo = opts.fifo.unwrap_or(rig.timing.fifo_priority);
+    let placement_value = match &opts.placement {
+        Some(p) => toml::Value::String(p.clone()),
+        None => match &rig.timing.placement {
+            Placement::Named(s) => toml::Value::String(s.clone()),
+            Placement::Cpus(v) => {
+                toml::Value::Array(v.iter().map(|c| toml::Value::Integer(*c)).collect())
+            }
+        },
+    };
+    let placement_text = match &placement_value {
+        toml::Value::String(s) => s.clone(),
+        v => v.to_string(),
+    };
+    let timing = |record: bool| timing_table(&rig, wait, &placement_value, fifo, record);
+    let mut realtime = base.clone();
+    realtime.insert("clock".into(), toml::Value::String("realtime".into()));
+    realtime.insert("control_rate_hz".into(), toml::Value::Float(rate));
+    realtime.insert("physics_rate_hz".into(), toml::Value::Float(physics));
+    realtime.insert("timing".into(), timing(true));
+    fit_min_on(&rig, rate, &mut realtime, &mut notes);
+    let mut lockstep = base;
+    lockstep.insert("clock".into(), toml::Value::String("lockstep".into()));
+    lockstep.insert("timing".into(), timing(false));
+    // Both must be valid rig files: check them as the processes will.
+    let rt = check_derived(opts, &file, &realtime, "bench")?;
+    check_derived(opts, &file, &lockstep, "lockstep")?;
+    let allowed = ipc::allowed_cpus();
+    let cpus = rt.timing.placement.resolve(&allowed)?;
+    Ok(Prepared {
+        opts: opts.clone(),
+        rig: rt,
+        realtime,
+        lockstep,
+        rate,
+        physics,
+        wait,
+        spin_us: rig.timing.hybrid_spin_us,
+        placement_text,
+        cpus,
+        allowed,
+        notes,
+    })
+}
+
+/// The options' ranges, the output folder and the boundary; returns the control rate.
+fn check_options(opts: &BenchOptions, rig: &RigConfig, file: &str) -> Result<f64, String> {
+    if let Some(o) = &opts.out {
+        folder::check(o, folder::Kind::Bench).map_err(|e| e.to_string())?;
+    }
+    if rig.boundary != Boundary::Plant {
+        return Err(format!(
+            "{file}: boundary.source: float bench runs the emulated plant (got {:?})",
+            rig.boundary
+        ));
+    }
+    if !(opts.duration.is_finite() && opts.duration > 0.0 && opts.duration <= 3600.0) {
+        return Err(format!(
+            "--duration must be within 0..3600 s (got {})",
+            opts.duration
+        ));
+    }
+    if let Some(b) = opts.baseline_duration {
+        if !(b.is_finite() && b > 0.0 && b <= 3600.0) {
+            return Err(format!(
+                "--baseline-duration must be within 0..3600 s (got {b})"
+            ));
+        }
+    }
+    if !(opts.stall_us.is_finite() && opts.stall_us > 0.0) {
+        return Err(format!("--stall-us must be > 0 (got {})", opts.stall_us));
+    }
+    let rate = opts.rate.unwrap_or(rig.control_rate_hz);
+    if !(rate.is_finite() && rate > 0.0 && rate <= 20_000.0) {
+        return Err(format!("--rate must be within 0..20000 Hz (got {rate})"));
+    }
+    Ok(rate)
+}
+
+/// The physics rate: the rig's when it is a whole multiple of `rate`, else the nearest
+/// multiple (with a note).
+fn physics_rate(rig: &RigConfig, rate: f64, notes: &mut Vec<String>) -> f64 {
+    let r = rig.physics_rate_hz / rate;
+    if (r - r.round()).abs() < 1e-9 && r >= 1.0 {
+        rig.physics_rate_hz
+    } else {
+        let p = rate * r.round().max(1.0);
+        notes.push(format!(
+            "physics_rate_hz {} is not a multiple of {rate} Hz: the plant integrates at {p} Hz",
+            rig.physics_rate_hz
+        ));
+        p
+    }
+}
+
+/// The user's rig file with its scenario and PSD calibration as absolute paths (the
+/// derived files are written elsewhere).
+fn base_table(opts: &BenchOptions, rig: &RigConfig, file: &str) -> Result<toml::Table, String> {
+    let text = std::fs::read_to_string(&opts.rig).map_err(|e| format!("{file}: {e}"))?;
+    let mut base: toml::Table = text.parse().map_err(|e| format!("{file}: {e}"))?;
+    base.insert(
+        "scenario".into(),
+        toml::Value::String(abs_string(&rig.resolve(&rig.scenario))),
+    );
+    let psd = base
+        .entry("psd")
+        .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+    if let toml::Value::Table(t) = psd {
+        t.insert(
+            "calibration".into(),
+            toml::Value::String(abs_string(&rig.resolve(&rig.psd.calibration))),
+        );
+    }
+    Ok(base)
+}
+
+/// The `[timing]` table of a derived rig file.
+fn timing_table(
+    rig: &RigConfig,
+    wait: WaitMode,
+    placement_value: &toml::Value,
+    fifo: u8,
+    record: bool,
+) -> toml::Value {
+    let mut t = toml::Table::new();
+    t.insert("wait".into(), toml::Value::String(wait.name().into()));
+    t.insert(
+        "hybrid_spin_us".into(),
+        toml::Value::Float(rig.timing.hybrid_spin_us),
+    );
+    t.insert("placement".into(), placement_value.clone());
+    t.insert("record".into(), toml::Value::Boolean(record));
+    t.insert(
+        "fifo_priority".into(),
+        toml::Value::Integer(i64::from(fifo)),
+    );
+    t.insert(
+        "lock_memory".into(),
+        toml::Value::Boolean(fifo > 0 || rig.timing.lock_memory),
+    );
+    toml::Value::Table(t)
+}
+
+/// An actuator minimum on-time that does not fit in the period becomes a fifth of it
+/// (with a note).
+fn fit_min_on(rig: &RigConfig, rate: f64, realtime: &mut toml::Table, notes: &mut Vec<String>) {
+    let period_ms = 1e3 / rate;
+    if rig.actuator.min_on_ms >= period_ms {
+        let m = 0.2 * period_ms;
+        notes.push(format!(
+            "actuator.min_on_ms {} ms does not fit in the {period_ms} ms period: {m} ms",
+            rig.actuator.min_on_ms
+        ));
+        let a = realtime
+            .entry("actuator")
+            .or_insert_with(|| toml::Value::Table(toml::Table::new()));
+        if let toml::Value::Table(t) = a {
+            t.insert("min_on_ms".into(), toml::Value::Float(m));
+        }
+    }
+}
+
+/// A derived rig file parsed and validated as the processes will; its problems name the
+/// user's file (and `--placement` where that option set it).
+fn check_derived(
+    opts: &BenchOptions,
+    file: &str,
+    t: &toml::Table,
+    what: &str,
+) -> Result<RigConfig, String> {
+    let cfg: RigConfig = toml::from_str(&toml::to_string(t).map_err(|e| e.to_string())?)
+        .map_err(|e| format!("{file} ({what} derivation): {e}"))?;
+    let p = cfg.validate();
+    if p.is_empty() {
+        Ok(cfg)
+    } else {
+        Err(p
+            .iter()
+            .map(|m| {
+                let m = match &opts.placement {
+                    Some(_) => m.replace("timing.placement", "--placement"),
+                    None => m.clone(),
+                };
+                format!("{file} ({what}): {m}")
+            })
+            .collect::<Vec<_>>()
+            .join("\n"))
+    }
+}
+
+/// Writes the derived rig files into the bench's folder; returns their paths (realtime,
+/// lockstep).
+pub(super) fn write_rig_files(pr: &Prepared, dir: &Path) -> Result<(PathBuf, PathBuf)> {
+    let rt_rig = dir.join("bench_rig.toml");
+    write_rig(&rt_rig, &pr.realtime, "the realtime rig of the bench")?;
+    let lk_rig = dir.join("lockstep_rig.toml");
+    write_rig(&lk_rig, &pr.lockstep, "the lockstep run of the bench")?;
+    Ok((rt_rig, lk_rig))
+}
+
+/// Writes one rig file, with a comment saying what it is.
+fn write_rig(path: &Path, t: &toml::Table, what: &str) -> Result<()> {
+    let text = format!(
+        "# Written by float bench: {what}.\n{}",
+        toml::to_string(t).map_err(|e| anyhow::anyhow!("{e}"))?
+    );
+    std::fs::write(path, text).with_context(|| path.display().to_string())
+}
