@@ -379,7 +379,7 @@ fn estimate_error(dir: &Path, sys: usize, t0: f64, t1: f64) -> (f64, f64, f64) {
     let truth: std::collections::BTreeMap<i64, (f64, f64)> = truth
         .iter()
         .map(|g| {
-            let b = g.iter().find(|(n, _)| n == name).unwrap().1;
+            let b = g.iter().find(|(n, _)| n == name).unwrap().1.clone();
             ((b.t / PERIOD).round() as i64, (b.x, b.y))
         })
         .collect();

@@ -252,7 +252,7 @@ fn each_pdk_and_pdr_reaches_the_strategy_rates() {
     // The table rates then stay: the last systems.csv row has the final strategy rates.
     let (_, sys) = read_bodies(&dir.join("systems.csv"));
     let last = sys.last().unwrap();
-    let as_ = last.iter().find(|(n, _)| n == "AS").unwrap().1;
+    let as_ = last.iter().find(|(n, _)| n == "AS").unwrap().1.clone();
     assert!((as_.vx - 0.003).abs() < 1e-6 && (as_.vy + 0.002).abs() < 1e-6);
 }
 
@@ -324,7 +324,7 @@ fn a_closed_loop_in_joint_space_turns_the_base_while_the_com_only_drifts() {
     );
     let (_, sys) = read_bodies(&out_dir.join("systems.csv"));
     let (_, bodies) = read_bodies(&out_dir.join("bodies.csv"));
-    let rs = |g: &Vec<(String, BodyRow)>| g.iter().find(|(n, _)| n == "RS").unwrap().1;
+    let rs = |g: &Vec<(String, BodyRow)>| g.iter().find(|(n, _)| n == "RS").unwrap().1.clone();
     let (first, last) = (rs(&sys[0]), rs(sys.last().unwrap()));
     let t = last.t - first.t;
     assert!((t - 12.0).abs() < 1e-9, "four legs of 3 s");
@@ -332,7 +332,7 @@ fn a_closed_loop_in_joint_space_turns_the_base_while_the_com_only_drifts() {
     let com_err = (last.x - ex).hypot(last.y - ey);
     // The joints return to where they started; the base angle does not return to its
     // initial drift: the difference is the holonomy of the loop.
-    let base = |g: &Vec<(String, BodyRow)>| g.iter().find(|(n, _)| n == "base").unwrap().1;
+    let base = |g: &Vec<(String, BodyRow)>| g.iter().find(|(n, _)| n == "base").unwrap().1.clone();
     let (b0, b1) = (base(&bodies[0]), base(bodies.last().unwrap()));
     let drift = 0.5f64.to_radians() * t;
     let net = (b1.theta - b0.theta) - drift;
@@ -363,7 +363,7 @@ fn a_closed_loop_from_rest_leaves_a_net_base_rotation() {
         String::from_utf8_lossy(&out.stderr)
     );
     let (_, bodies) = read_bodies(&out_dir.join("bodies.csv"));
-    let base = |g: &Vec<(String, BodyRow)>| g.iter().find(|(n, _)| n == "base").unwrap().1;
+    let base = |g: &Vec<(String, BodyRow)>| g.iter().find(|(n, _)| n == "base").unwrap().1.clone();
     let (b0, b1) = (base(&bodies[0]), base(bodies.last().unwrap()));
     let net = b1.theta - b0.theta;
     println!(

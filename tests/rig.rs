@@ -154,7 +154,7 @@ fn estimates_track_the_ground_truth() {
         };
         n += 1.0;
         for (i, sys) in ["RS", "MS", "AS"].iter().enumerate() {
-            let b = g.iter().find(|(m, _)| m == sys).unwrap().1;
+            let b = g.iter().find(|(m, _)| m == sys).unwrap().1.clone();
             let tv = [b.x, b.y, b.theta, b.vx, b.vy, b.omega];
             for k in 0..6 {
                 let mut e = r[3 + 9 * i + k] - tv[k];

@@ -63,57 +63,22 @@ pub fn float(args: &[&str]) -> Output {
         .expect("run float")
 }
 
-/// One row of `bodies.csv` or `systems.csv`.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct BodyRow {
-    /// Time (s).
-    pub t: f64,
-    /// Mass (kg).
-    pub mass: f64,
-    /// Centroidal inertia.
-    pub inertia: f64,
-    /// Centre of mass.
-    pub x: f64,
-    /// Centre of mass.
-    pub y: f64,
-    /// Orientation.
-    pub theta: f64,
-    /// Velocity.
-    pub vx: f64,
-    /// Velocity.
-    pub vy: f64,
-    /// Angular rate.
-    pub omega: f64,
-}
+pub use float_shared::records::BodyRow;
 
-/// The rows of a bodies-format file, as (header, time-ordered groups of (name, row)).
+/// The rows of a bodies-format file (`bodies.csv` or `systems.csv`, read with the
+/// records module's schema), as (header, time-ordered groups of (name, row)).
 pub fn read_bodies(path: &Path) -> (String, Vec<Vec<(String, BodyRow)>>) {
-    let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
-    let header = text.lines().next().unwrap_or("").to_string();
-    let mut rd = csv::Reader::from_reader(text.as_bytes());
-    let mut groups: Vec<Vec<(String, BodyRow)>> = Vec::new();
-    let mut last_t = f64::NAN;
-    for rec in rd.records() {
-        let r = rec.unwrap();
-        let v = |i: usize| -> f64 { r[i].parse().unwrap() };
-        let row = BodyRow {
-            t: v(0),
-            mass: v(2),
-            inertia: v(3),
-            x: v(4),
-            y: v(5),
-            theta: v(6),
-            vx: v(7),
-            vy: v(8),
-            omega: v(9),
-        };
-        if row.t != last_t {
-            groups.push(Vec::new());
-            last_t = row.t;
-        }
-        groups.last_mut().unwrap().push((r[1].to_string(), row));
-    }
-    (header, groups)
+    let dir = path.parent().expect("a file in a folder");
+    let table = match path.file_name().and_then(|n| n.to_str()) {
+        Some("systems.csv") => float_shared::records::SYSTEMS,
+        _ => float_shared::records::BODIES,
+    };
+    let groups = float_shared::records::read_groups(&table, dir)
+        .unwrap_or_else(|e| panic!("{e}"))
+        .into_iter()
+        .map(|g| g.into_iter().map(|r| (r.name.clone(), r)).collect())
+        .collect();
+    (table.header_line(), groups)
 }
 
 /// The rows of a numeric CSV file with a header: (header, rows).

@@ -1,13 +1,20 @@
-//! The plant's records in the run folder: the ground truth (`bodies.csv`, `systems.csv`,
-//! `thrust.csv` per tick), what the hardware applied (`actuation.csv`), the boundary log
-//! (`boundary.bin`) and the plant's events (`plant_events.csv`). Every record is flushed
-//! at the end of each tick, so a kill -9 loses nothing but the tick in progress.
+//! The plant's records in the run folder, in the schemas of [`float_shared::records`]:
+//! the ground truth (`bodies.csv`, `systems.csv`, `thrust.csv` per tick), what the
+//! hardware applied (`actuation.csv`), the boundary log (`boundary.bin`) and the plant's
+//! events (`plant_events.csv`). Every record is flushed at the end of each tick, so a
+//! kill -9 loses nothing but the tick in progress.
 
-use std::io::{BufWriter, Write};
+use std::fs::File;
+use std::io::BufWriter;
 use std::path::Path;
 
 use anyhow::Context;
 use float_shared::boundary::{LogWriter, Record};
+use float_shared::records::plan::system_rows;
+use float_shared::records::{
+    ActuationRow, BodyRow, PlantEventRow, TableWriter, ThrustRow, ACTUATION, BODIES, PLANT_EVENTS,
+    SYSTEMS, THRUST,
+};
 use float_shared::rig::hardware::Applied;
 use float_shared::wire::{EncoderFrame, PsdFrame, Truth};
 
@@ -15,46 +22,31 @@ use crate::PlantSim;
 
 /// The open record files of a run.
 pub struct PlantRecords {
-    bodies: BufWriter<std::fs::File>,
-    systems: BufWriter<std::fs::File>,
-    thrust: BufWriter<std::fs::File>,
-    actuation: BufWriter<std::fs::File>,
-    log: LogWriter<BufWriter<std::fs::File>>,
+    bodies: TableWriter<BodyRow>,
+    systems: TableWriter<BodyRow>,
+    thrust: TableWriter<ThrustRow>,
+    actuation: TableWriter<ActuationRow>,
+    log: LogWriter<BufWriter<File>>,
     names: Vec<String>,
+    systems_rows: Vec<BodyRow>,
+    /// The thrusters' positions in F at the start of the tick being integrated.
+    points: [[f64; 2]; 2],
 }
 
 impl PlantRecords {
     /// Creates the record files in `dir`; `names` are the bodies' names.
     pub fn create(dir: &Path, names: Vec<String>) -> anyhow::Result<Self> {
-        let f = |n: &str| -> anyhow::Result<BufWriter<std::fs::File>> {
-            let p = dir.join(n);
-            Ok(BufWriter::new(
-                std::fs::File::create(&p).with_context(|| p.display().to_string())?,
-            ))
-        };
-        let mut bodies = f("bodies.csv")?;
-        writeln!(bodies, "{}", float_shared::output::BODIES_HEADER)?;
-        let mut systems = f("systems.csv")?;
-        writeln!(systems, "{}", float_shared::output::SYSTEMS_HEADER)?;
-        let mut thrust = f("thrust.csv")?;
-        // Average thrust force of each quad-thruster in F over the tick starting at t (N).
-        writeln!(thrust, "t,f1x,f1y,f2x,f2y")?;
-        let mut actuation = f("actuation.csv")?;
-        // Per tick: the valve/servo command applied (its tick; fresh = of this tick or,
-        // in realtime, recent enough; safe = the dead-man's closed valves and held joints),
-        // the valve-seconds open over the tick (sum of 8 nozzles), the joints held.
-        writeln!(
-            actuation,
-            "tick,t,cmd_tick,fresh,safe,valves_open_s,joints_held"
-        )?;
-        let log = LogWriter::new(f("boundary.bin")?)?;
+        let log_path = dir.join("boundary.bin");
+        let log_file = File::create(&log_path).with_context(|| log_path.display().to_string())?;
         Ok(Self {
-            bodies,
-            systems,
-            thrust,
-            actuation,
-            log,
+            bodies: BODIES.create(dir)?,
+            systems: SYSTEMS.create(dir)?,
+            thrust: THRUST.create(dir)?,
+            actuation: ACTUATION.create(dir)?,
+            log: LogWriter::new(BufWriter::new(log_file))?,
             names,
+            systems_rows: Vec::new(),
+            points: [[0.0; 2]; 2],
         })
     }
 
@@ -77,19 +69,18 @@ impl PlantRecords {
             .zip(truth.bodies.iter())
             .take(truth.n as usize)
         {
-            write!(self.bodies, "{t},{name}")?;
-            for x in b {
-                write!(self.bodies, ",{x}")?;
-            }
-            writeln!(self.bodies)?;
+            self.bodies.write(&BodyRow::from_values(t, name, b))?;
         }
-        let s = sim.world().systems(sim.model());
-        for (n, st) in [("RS", &s.rs), ("MS", &s.ms), ("AS", &s.as_)] {
-            writeln!(
-                self.systems,
-                "{t},{n},{},{},{},{},{},{},{},{}",
-                st.mass, st.inertia, st.com.x, st.com.y, st.theta, st.v.x, st.v.y, st.omega
-            )?;
+        let world = sim.world();
+        self.systems_rows.clear();
+        system_rows(sim.model(), t, &world, &mut self.systems_rows);
+        for r in &self.systems_rows {
+            self.systems.write(r)?;
+        }
+        let base = world.robot.base;
+        for (pt, th) in self.points.iter_mut().zip(sim.model().robot.thrusters()) {
+            let q = base.transform(th.position);
+            *pt = [q.x, q.y];
         }
         self.log.write(&Record::Servos(applied.servos))?;
         self.log.write(&Record::Valves(applied.valves))?;
@@ -97,7 +88,8 @@ impl PlantRecords {
     }
 
     /// The records of the tick just integrated (it began at `t_tick`): the thrust
-    /// applied and the actuation; then every file is flushed.
+    /// applied (averaged over the tick, at the thrusters' positions at its start) and the
+    /// actuation; then every file is flushed.
     pub fn after_step(
         &mut self,
         sim: &PlantSim,
@@ -106,40 +98,50 @@ impl PlantRecords {
         applied: &Applied,
     ) -> anyhow::Result<()> {
         let th = sim.truth().thrust;
-        writeln!(
-            self.thrust,
-            "{t_tick},{},{},{},{}",
-            th[0][0], th[0][1], th[1][0], th[1][1]
-        )?;
-        writeln!(
-            self.actuation,
-            "{tick},{t_tick},{},{},{},{},{}",
-            applied.valves.stamp.tick,
-            u8::from(applied.fresh),
-            applied.valves.safe,
-            sim.valves_open_s(),
-            u8::from(sim.joints_held())
-        )?;
+        let [p1, p2] = self.points;
+        self.thrust.write(&ThrustRow {
+            t: t_tick,
+            f1x: th[0][0],
+            f1y: th[0][1],
+            f2x: th[1][0],
+            f2y: th[1][1],
+            t1x: p1[0],
+            t1y: p1[1],
+            t2x: p2[0],
+            t2y: p2[1],
+        })?;
+        self.actuation.write(&ActuationRow {
+            tick,
+            t: t_tick,
+            cmd_tick: applied.valves.stamp.tick,
+            fresh: u8::from(applied.fresh),
+            safe: applied.valves.safe,
+            valves_open_s: sim.valves_open_s(),
+            joints_held: u8::from(sim.joints_held()),
+        })?;
         // Complete up to this tick whatever happens next (kill -9 included).
-        Ok(self.flush()?)
+        self.flush()
     }
 
     /// Writes everything out.
-    pub fn flush(&mut self) -> std::io::Result<()> {
+    pub fn flush(&mut self) -> anyhow::Result<()> {
         self.bodies.flush()?;
         self.systems.flush()?;
         self.thrust.flush()?;
         self.actuation.flush()?;
-        self.log.flush()
+        Ok(self.log.flush()?)
     }
 
     /// Writes `plant_events.csv` into `dir` (at the end of the run).
-    pub fn write_events(sim: &PlantSim, dir: &Path) -> std::io::Result<()> {
-        let mut f = BufWriter::new(std::fs::File::create(dir.join("plant_events.csv"))?);
-        writeln!(f, "t,tick,event")?;
+    pub fn write_events(sim: &PlantSim, dir: &Path) -> anyhow::Result<()> {
+        let mut w = PLANT_EVENTS.create(dir)?;
         for e in sim.events() {
-            writeln!(f, "{},{},{:?}", e.t, e.tick, e.kind)?;
+            w.write(&PlantEventRow {
+                t: e.t,
+                tick: e.tick,
+                event: format!("{:?}", e.kind),
+            })?;
         }
-        f.flush()
+        Ok(w.flush()?)
     }
 }

@@ -14,11 +14,13 @@
 //! system font is needed.
 
 use std::collections::HashMap;
-use std::fs::File;
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
 use anyhow::{anyhow, bail, Context, Result};
+use float_shared::records::{
+    TableError, BODIES, EVENTS, NOZZLES, SHAPES, SYSTEMS as SYSTEMS_TABLE,
+};
 use plotters::coord::cartesian::Cartesian2d;
 use plotters::coord::types::RangedCoordf64;
 use plotters::coord::Shift;
@@ -116,114 +118,26 @@ pub(crate) fn register_font() -> Result<()> {
 
 // ------------------------------------------------------------------------ reading
 
-/// One data row of a CSV file, with what is needed to report an error on it.
-struct Row<'a> {
-    path: &'a Path,
-    line: u64,
-    record: &'a csv::StringRecord,
-    header: &'a [&'a str],
-}
-
-impl Row<'_> {
-    /// The text of column `i`.
-    fn text(&self, i: usize) -> &str {
-        &self.record[i]
-    }
-
-    /// Column `i` as a finite number.
-    fn num(&self, i: usize) -> Result<f64> {
-        let s = self.text(i);
-        match s.parse::<f64>() {
-            Ok(v) if v.is_finite() => Ok(v),
-            _ => Err(self.error(format!(
-                "column `{}`: `{s}` is not a finite number",
-                self.header[i]
-            ))),
-        }
-    }
-
-    /// An error naming the file and the line.
-    fn error(&self, message: impl std::fmt::Display) -> anyhow::Error {
-        anyhow!("{}: line {}: {message}", self.path.display(), self.line)
+/// An error on row `line` of `table`'s file in `dir`.
+fn row_error(dir: &Path, file: &str, line: u64, msg: impl std::fmt::Display) -> TableError {
+    TableError::Row {
+        path: dir.join(file),
+        line,
+        msg: msg.to_string(),
     }
 }
 
-/// Reads `dir/name`, checks its header is `header` and calls `row` on every data row.
-fn read_csv(
-    dir: &Path,
-    name: &str,
-    header: &[&str],
-    mut row: impl FnMut(&Row) -> Result<()>,
-) -> Result<()> {
-    let path = dir.join(name);
-    let file = File::open(&path).with_context(|| format!("cannot open {}", path.display()))?;
-    let mut reader = csv::ReaderBuilder::new()
-        .has_headers(false)
-        .flexible(true)
-        .trim(csv::Trim::All)
-        .from_reader(file);
-    let mut record = csv::StringRecord::new();
-    let mut seen_header = false;
-    loop {
-        match reader.read_record(&mut record) {
-            Ok(true) => {}
-            Ok(false) => break,
-            Err(e) => {
-                let line = e.position().map(|p| p.line());
-                return Err(match line {
-                    Some(line) => anyhow!("{}: line {line}: {e}", path.display()),
-                    None => anyhow!("{}: {e}", path.display()),
-                });
-            }
-        }
-        let line = record.position().map_or(0, |p| p.line());
-        if !seen_header {
-            let found: Vec<&str> = record
-                .iter()
-                .enumerate()
-                .map(|(i, f)| {
-                    if i == 0 {
-                        f.trim_start_matches('\u{feff}')
-                    } else {
-                        f
-                    }
-                })
-                .collect();
-            if found != header {
-                bail!(
-                    "{}: line {line}: the header is `{}`, expected `{}`",
-                    path.display(),
-                    found.join(","),
-                    header.join(",")
-                );
-            }
-            seen_header = true;
-            continue;
-        }
-        if record.len() != header.len() {
-            bail!(
-                "{}: line {line}: {} fields, expected {} (`{}`)",
-                path.display(),
-                record.len(),
-                header.len(),
-                header.join(",")
-            );
-        }
-        row(&Row {
-            path: &path,
+/// Checks that every value is finite.
+fn finite(dir: &Path, file: &str, line: u64, values: &[(&str, f64)]) -> Result<(), TableError> {
+    match values.iter().find(|(_, v)| !v.is_finite()) {
+        Some((col, v)) => Err(row_error(
+            dir,
+            file,
             line,
-            record: &record,
-            header,
-        })?;
+            format!("column `{col}`: `{v}` is not a finite number"),
+        )),
+        None => Ok(()),
     }
-    if !seen_header {
-        bail!(
-            "{}: empty file, expected the header `{}`",
-            path.display(),
-            header.join(",")
-        );
-    }
-    Ok(())
 }
 
 /// A planar pose: centre of mass and orientation in F.
@@ -393,42 +307,42 @@ impl Data {
 }
 
 fn read_bodies(dir: &Path) -> Result<(Vec<String>, Vec<Frame>)> {
-    const HEADER: [&str; 10] = [
-        "t", "body", "mass", "inertia", "x", "y", "theta", "vx", "vy", "omega",
-    ];
     let mut names: Vec<String> = Vec::new();
     let mut index: HashMap<String, usize> = HashMap::new();
     let mut frames: Vec<Frame> = Vec::new();
-    read_csv(dir, "bodies.csv", &HEADER, |row| {
-        let t = row.num(0)?;
-        let body = row.text(1);
-        if body.is_empty() {
-            return Err(row.error("empty body name"));
+    let file = BODIES.file;
+    BODIES.for_each(dir, |r, line| {
+        finite(
+            dir,
+            file,
+            line,
+            &[("t", r.t), ("x", r.x), ("y", r.y), ("theta", r.theta)],
+        )?;
+        if r.name.is_empty() {
+            return Err(row_error(dir, file, line, "empty body name"));
         }
         let pose = Pose {
-            x: row.num(4)?,
-            y: row.num(5)?,
-            theta: row.num(6)?,
+            x: r.x,
+            y: r.y,
+            theta: r.theta,
         };
-        let i = match index.get(body) {
+        let i = match index.get(&r.name) {
             Some(&i) => i,
             None => {
-                index.insert(body.to_string(), names.len());
-                names.push(body.to_string());
+                index.insert(r.name.clone(), names.len());
+                names.push(r.name.clone());
                 names.len() - 1
             }
         };
         match frames.last_mut() {
             // Rows at the time of the last frame refine it: a later group wins.
-            Some(f) if f.t == t => {}
-            Some(f) if t < f.t => {
-                return Err(row.error(format!(
-                    "time {t} is earlier than the previous row's {}",
-                    f.t
-                )))
+            Some(f) if f.t == r.t => {}
+            Some(f) if r.t < f.t => {
+                let msg = format!("time {} is earlier than the previous row's {}", r.t, f.t);
+                return Err(row_error(dir, file, line, msg));
             }
             _ => frames.push(Frame {
-                t,
+                t: r.t,
                 poses: Vec::new(),
             }),
         }
@@ -440,7 +354,7 @@ fn read_bodies(dir: &Path) -> Result<(Vec<String>, Vec<Frame>)> {
         Ok(())
     })?;
     if frames.is_empty() {
-        bail!("{}: no data rows", dir.join("bodies.csv").display());
+        bail!("{}: no data rows", BODIES.path(dir).display());
     }
     for f in &mut frames {
         f.poses.resize(names.len(), None);
@@ -452,23 +366,16 @@ fn read_bodies(dir: &Path) -> Result<(Vec<String>, Vec<Frame>)> {
 type Shapes = (HashMap<String, Vec<(f64, f64)>>, Vec<(f64, f64)>);
 
 fn read_shapes(dir: &Path) -> Result<Shapes> {
-    let mut vertices: HashMap<String, Vec<(u64, f64, f64)>> = HashMap::new();
-    read_csv(dir, "shapes.csv", &["body", "vertex", "x", "y"], |row| {
-        let body = row.text(0);
-        if body.is_empty() {
-            return Err(row.error("empty body name"));
+    let mut vertices: HashMap<String, Vec<(usize, f64, f64)>> = HashMap::new();
+    SHAPES.for_each(dir, |r, line| {
+        finite(dir, SHAPES.file, line, &[("x", r.x), ("y", r.y)])?;
+        if r.body.is_empty() {
+            return Err(row_error(dir, SHAPES.file, line, "empty body name"));
         }
-        let vertex = row.text(1).parse::<u64>().map_err(|_| {
-            row.error(format!(
-                "column `vertex`: `{}` is not a vertex index",
-                row.text(1)
-            ))
-        })?;
-        let (x, y) = (row.num(2)?, row.num(3)?);
         vertices
-            .entry(body.to_string())
+            .entry(r.body)
             .or_default()
-            .push((vertex, x, y));
+            .push((r.vertex, r.x, r.y));
         Ok(())
     })?;
     let mut outlines: HashMap<String, Vec<(f64, f64)>> = vertices
@@ -483,22 +390,29 @@ fn read_shapes(dir: &Path) -> Result<Shapes> {
 }
 
 fn read_systems(dir: &Path) -> Result<[Vec<SystemRow>; 3]> {
-    const HEADER: [&str; 10] = [
-        "t", "system", "mass", "inertia", "x", "y", "theta", "vx", "vy", "omega",
-    ];
     let mut systems: [Vec<SystemRow>; 3] = Default::default();
-    read_csv(dir, "systems.csv", &HEADER, |row| {
-        let name = row.text(1);
-        let Some(i) = SYSTEMS.iter().position(|s| *s == name) else {
-            return Err(row.error(format!("unknown system `{name}`, expected RS, MS or AS")));
+    let file = SYSTEMS_TABLE.file;
+    SYSTEMS_TABLE.for_each(dir, |r, line| {
+        let Some(i) = SYSTEMS.iter().position(|s| *s == r.name) else {
+            let msg = format!("unknown system `{}`, expected RS, MS or AS", r.name);
+            return Err(row_error(dir, file, line, msg));
         };
+        let v = [
+            ("t", r.t),
+            ("x", r.x),
+            ("y", r.y),
+            ("vx", r.vx),
+            ("vy", r.vy),
+            ("omega", r.omega),
+        ];
+        finite(dir, file, line, &v)?;
         systems[i].push(SystemRow {
-            t: row.num(0)?,
-            x: row.num(4)?,
-            y: row.num(5)?,
-            vx: row.num(7)?,
-            vy: row.num(8)?,
-            omega: row.num(9)?,
+            t: r.t,
+            x: r.x,
+            y: r.y,
+            vx: r.vx,
+            vy: r.vy,
+            omega: r.omega,
         });
         Ok(())
     })?;
@@ -506,57 +420,39 @@ fn read_systems(dir: &Path) -> Result<[Vec<SystemRow>; 3]> {
 }
 
 fn read_nozzles(dir: &Path) -> Result<Vec<(f64, [f64; 8])>> {
-    const HEADER: [&str; 9] = ["t", "n1", "n2", "n3", "n4", "n5", "n6", "n7", "n8"];
     let mut rows = Vec::new();
-    read_csv(dir, "nozzles.csv", &HEADER, |row| {
-        let mut n = [0.0; 8];
-        for (k, v) in n.iter_mut().enumerate() {
-            *v = row.num(k + 1)?;
-        }
-        rows.push((row.num(0)?, n));
+    if !NOZZLES.path(dir).exists() {
+        // A run folder of a rig that records no nozzle thrusts.
+        return Ok(rows);
+    }
+    NOZZLES.for_each(dir, |r, line| {
+        finite(dir, NOZZLES.file, line, &[("t", r.t)])?;
+        let v: Vec<(&str, f64)> = NOZZLES.header[1..].iter().copied().zip(r.n).collect();
+        finite(dir, NOZZLES.file, line, &v)?;
+        rows.push((r.t, r.n));
         Ok(())
     })?;
     Ok(rows)
 }
 
 fn read_events(dir: &Path) -> Result<Vec<Event>> {
-    const HEADER: [&str; 14] = [
-        "t",
-        "step",
-        "primitive",
-        "event",
-        "node",
-        "rs_vx",
-        "rs_vy",
-        "rs_omega",
-        "ms_vx",
-        "ms_vy",
-        "ms_omega",
-        "as_vx",
-        "as_vy",
-        "as_omega",
-    ];
     let mut events = Vec::new();
-    read_csv(dir, "events.csv", &HEADER, |row| {
-        let t = row.num(0)?;
-        let step = row.text(1).parse::<u64>().map_err(|_| {
-            row.error(format!(
-                "column `step`: `{}` is not a step index",
-                row.text(1)
-            ))
-        })?;
-        let event = row.text(3);
-        if event.is_empty() {
-            return Err(row.error("column `event` is empty"));
+    EVENTS.for_each(dir, |r, line| {
+        finite(dir, EVENTS.file, line, &[("t", r.t)])?;
+        if r.event.is_empty() {
+            return Err(row_error(dir, EVENTS.file, line, "column `event` is empty"));
         }
-        for i in 5..HEADER.len() {
-            row.num(i)?;
-        }
+        let rates: Vec<(&str, f64)> = EVENTS.header[5..]
+            .iter()
+            .copied()
+            .zip(r.rates.iter().flatten().copied())
+            .collect();
+        finite(dir, EVENTS.file, line, &rates)?;
         events.push(Event {
-            t,
-            step,
-            primitive: row.text(2).to_string(),
-            event: event.to_string(),
+            t: r.t,
+            step: r.step as u64,
+            primitive: r.primitive,
+            event: r.event,
         });
         Ok(())
     })?;

@@ -5,11 +5,10 @@
 //! `replay_summary.toml` at the end, into the run folder if there is one.
 
 use std::collections::BTreeMap;
-use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use float_shared::boundary::{self, Record};
+use float_shared::records::{ReplayRow, TableError, TableWriter, REPLAY};
 use float_shared::wire::{EncoderFrame, PsdFrame, ServoCommand, ValveCommand};
 
 /// The recorded samples of one tick.
@@ -65,7 +64,7 @@ pub struct Replay {
     log: PathBuf,
     ticks: BTreeMap<u64, TickRecs>,
     run_dir: Option<PathBuf>,
-    out: Option<BufWriter<std::fs::File>>,
+    out: Option<TableWriter<ReplayRow>>,
     summary: ReplaySummary,
 }
 
@@ -83,16 +82,7 @@ impl Replay {
                 Record::Servos(x) => e.servos = Some(x),
             }
         }
-        let out = match run_dir {
-            Some(d) => {
-                let p = d.join("replay.csv");
-                let f = std::fs::File::create(&p).with_context(|| p.display().to_string())?;
-                let mut f = BufWriter::new(f);
-                writeln!(f, "tick,valves_match,servos_match")?;
-                Some(f)
-            }
-            None => None,
-        };
+        let out = run_dir.map(|d| REPLAY.create(d)).transpose()?;
         Ok(Self {
             log: log.to_path_buf(),
             ticks,
@@ -127,7 +117,7 @@ impl Replay {
         tick: u64,
         valves: Option<ValveCommand>,
         servos: Option<ServoCommand>,
-    ) -> std::io::Result<()> {
+    ) -> Result<(), TableError> {
         let rec = self.ticks.get(&tick).copied().unwrap_or_default();
         let vm = matches!((&valves, &rec.valves), (Some(a), Some(b)) if same_valves(a, b));
         let sm = matches!((&servos, &rec.servos), (Some(a), Some(b)) if same_servos(a, b));
@@ -139,8 +129,12 @@ impl Replay {
         if (!vm || !sm) && s.first_mismatch.is_none() {
             s.first_mismatch = Some(tick);
         }
-        if let Some(f) = self.out.as_mut() {
-            writeln!(f, "{tick},{},{}", u8::from(vm), u8::from(sm))?;
+        if let Some(w) = self.out.as_mut() {
+            w.write(&ReplayRow {
+                tick,
+                valves_match: u8::from(vm),
+                servos_match: u8::from(sm),
+            })?;
         }
         Ok(())
     }
@@ -151,9 +145,9 @@ impl Replay {
     }
 
     /// Ends the replay: flushes `replay.csv`, writes `replay_summary.toml`.
-    pub fn finish(mut self) -> std::io::Result<ReplaySummary> {
-        if let Some(f) = self.out.as_mut() {
-            f.flush()?;
+    pub fn finish(mut self) -> anyhow::Result<ReplaySummary> {
+        if let Some(w) = self.out.as_mut() {
+            w.flush()?;
         }
         let s = self.summary;
         if let Some(d) = &self.run_dir {

@@ -76,7 +76,12 @@ fn spawn(name: &str, bin: &str, rig: &Path, dir: &Path, restarted: bool) -> anyh
     }
     // A restarted process appends to its log; a first start begins it.
     let path_log = dir.join(format!("{name}.log"));
-    let log = float_shared::output::record_file(&path_log, restarted)?;
+    let log = std::fs::OpenOptions::new()
+        .create(true)
+        .write(true)
+        .append(restarted)
+        .truncate(!restarted)
+        .open(&path_log)?;
     let err = log.try_clone()?;
     let mut cmd = Command::new(&path);
     cmd.arg("--rig").arg(rig).arg("--run-dir").arg(dir);

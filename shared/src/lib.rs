@@ -16,7 +16,6 @@ pub mod boundary;
 pub mod geom;
 pub mod kinematics;
 pub mod model;
-pub mod output;
 pub mod plan;
 pub mod primitives;
 pub mod psd;

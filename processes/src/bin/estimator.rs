@@ -1,21 +1,16 @@
 //! Estimator process: bulb positions, encoder counts, the commanded thrust and the
 //! supervisor's announced events in; estimates of X and rates of RS, MS, AS out.
 //!
-//! Wakes on each bulb sample (tick k). The encoder frame of tick k was published by the
-//! hardware before its PSD frame, so it is already buffered; the valve command and the
-//! supervisor status of tick k-1 arrived before the hardware advanced to tick k, so the
-//! inputs of every update are fixed by the tick: lockstep runs are deterministic.
-//!
-//! Started again by `float up` after a crash (`--restarted`), it knows nothing of the
-//! run: it publishes invalid estimates (the supervisor holds) until the supervisor's
-//! membership arrives, then fixes every unit from its bulbs with its rates unknown. Its
-//! record (`estimates.csv`, with the running counts of lost and outlying bulbs) is flushed
-//! every tick; a restarted process appends to it.
+//! Wakes on each bulb sample (tick k) and runs [`Estimator::step`] on what came since the
+//! last one (its input rules are there). Started again by `float up` after a crash
+//! (`--restarted`), it knows nothing of the run: it publishes invalid estimates (the
+//! supervisor holds) until the supervisor's membership arrives. Its record
+//! (`estimates.csv`) is flushed every tick; a restarted process appends to it.
 
-use std::io::Write;
 use std::process::ExitCode;
 
-use float_processes::estimator::Estimator;
+use float_processes::estimator::{Estimator, EstimatorInputs, MembershipOutcome};
+use float_shared::records::{EstimateRow, SystemEstimate, ESTIMATES};
 use float_shared::rig::runner::{self, Cycle, NoExtra, Take};
 use float_shared::rig::sys::now_ns;
 use float_shared::wire::{topics, Estimate, HealthState};
@@ -27,101 +22,71 @@ fn main() -> ExitCode {
             est.cold_start();
         }
         let bulbs = p.node.subscriber(&topics::BULBS)?;
-        let encoders = p.node.reader(&topics::HW_ENCODERS)?;
-        let valves = p.node.reader(&topics::HW_VALVES)?;
-        let status = p.node.reader(&topics::SUPERVISOR)?;
-        let membership = p.node.reader(&topics::MEMBERSHIP)?;
+        let (encoders, valves) = (
+            p.node.reader(&topics::HW_ENCODERS)?,
+            p.node.reader(&topics::HW_VALVES)?,
+        );
+        let (status, membership) = (
+            p.node.reader(&topics::SUPERVISOR)?,
+            p.node.reader(&topics::MEMBERSHIP)?,
+        );
         let state = p.node.publisher(&topics::STATE)?;
-        // The estimates, for evaluation against the plant's ground truth.
-        let mut record = match &p.args.run_dir {
-            Some(d) => Some(open_record(&d.join("estimates.csv"), p.args.restarted)?),
-            None => None,
-        };
+        let mut record = p
+            .args
+            .run_dir
+            .as_deref()
+            .map(|d| ESTIMATES.append(d))
+            .transpose()?;
         p.set_health(HealthState::Ready, "waiting for bulbs")?;
+        let (mut e, mut v, mut s, mut m) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let mut members_rejected = 0u64;
         p.run_on(&bulbs, Take::Each, |p, b| {
-            // The newest membership is the one that holds.
-            if let Some(m) = membership.latest()? {
-                match est.take_membership(&m) {
-                    Ok(true) => {
-                        eprintln!(
-                            "estimator: took the supervisor's membership at tick {} (event {})",
-                            b.stamp.tick, m.event_seq
-                        );
-                        p.set_health(HealthState::Running, "membership from the supervisor")?;
-                    }
-                    Ok(false) => {}
-                    Err(e) => {
-                        members_rejected += 1;
-                        eprintln!("estimator: membership rejected: {e}");
-                    }
+            membership.drain_into(&mut m)?;
+            status.drain_into(&mut s)?;
+            valves.drain_into(&mut v)?;
+            encoders.drain_into(&mut e)?;
+            let inputs = EstimatorInputs { bulbs: b, encoders: &e, valves: &v, status: &s, membership: &m };
+            let mut out = est.step(inputs);
+            out.estimate.stamp.sent_ns = now_ns();
+            state.send(out.estimate)?;
+            match out.membership {
+                MembershipOutcome::Taken { event_seq } => {
+                    eprintln!("estimator: took the supervisor's membership at tick {} (event {event_seq})", b.stamp.tick);
+                    p.set_health(HealthState::Running, "membership from the supervisor")?;
                 }
-            }
-            for s in status.drain()? {
-                if !est.awaits_membership() {
-                    est.set_supervisor(&s);
+                MembershipOutcome::Rejected(why) => {
+                    members_rejected += 1;
+                    eprintln!("estimator: membership rejected: {why}");
                 }
-            }
-            for v in valves.drain()? {
-                if v.stamp.tick < b.stamp.tick {
-                    est.set_valves(&v);
-                }
-            }
-            for e in encoders.drain()? {
-                est.set_encoders(&e);
-            }
-            let mut out = est.update(b);
-            out.stamp.sent_ns = now_ns();
-            state.send(out)?;
-            if let Some(f) = record.as_mut() {
-                write_row(f, &out, &est)?;
+                MembershipOutcome::None | MembershipOutcome::Ignored => {}
             }
             let c = *est.counters();
+            if let Some(w) = record.as_mut() {
+                w.write(&row(&out.estimate, c.bulbs_lost, c.outliers))?;
+                w.flush()?;
+            }
             p.health.rejected = c.rejected + c.outliers + c.encoder_rejected + members_rejected;
-            Ok(Cycle::sent(out.stamp.sent_ns))
+            Ok(Cycle::sent(out.estimate.stamp.sent_ns))
         })
     })
 }
 
-/// Opens `estimates.csv`: a restarted estimator appends to the record of the run.
-fn open_record(
-    path: &std::path::Path,
-    restarted: bool,
-) -> std::io::Result<std::io::BufWriter<std::fs::File>> {
-    let file = float_shared::output::record_file(path, restarted)?;
-    let empty = file.metadata()?.len() == 0;
-    let mut f = std::io::BufWriter::new(file);
-    if empty {
-        let mut h = String::from("t,tick,valid");
-        for s in ["rs", "ms", "as"] {
-            for c in ["x", "y", "theta", "vx", "vy", "omega", "sx", "sy", "stheta"] {
-                h += &format!(",{s}_{c}");
-            }
+/// The row of `estimates.csv` for an estimate.
+fn row(e: &Estimate, bulbs_lost: u64, outliers: u64) -> EstimateRow {
+    let sys = |i: usize| {
+        let [x, y, th] = e.x[i];
+        let [vx, vy, w] = e.xd[i];
+        SystemEstimate {
+            state: [x, y, th, vx, vy, w],
+            sigma: [0, 1, 2].map(|k| e.var[i][k].sqrt()),
         }
-        h += ",bulbs_lost,outliers";
-        writeln!(f, "{h}")?;
+    };
+    EstimateRow {
+        t: e.stamp.tick_ns as f64 * 1e-9,
+        tick: e.stamp.tick,
+        valid: e.valid,
+        systems: [sys(0), sys(1), sys(2)],
+        bulbs_lost,
+        outliers,
     }
-    Ok(f)
-}
-
-/// One row of `estimates.csv`, flushed.
-fn write_row(f: &mut impl Write, out: &Estimate, est: &Estimator) -> std::io::Result<()> {
-    write!(
-        f,
-        "{},{},{}",
-        out.stamp.tick_ns as f64 * 1e-9,
-        out.stamp.tick,
-        out.valid
-    )?;
-    for i in 0..3 {
-        for v in out.x[i].iter().chain(out.xd[i].iter()) {
-            write!(f, ",{v}")?;
-        }
-        for v in &out.var[i][..3] {
-            write!(f, ",{}", v.sqrt())?;
-        }
-    }
-    let c = est.counters();
-    writeln!(f, ",{},{}", c.bulbs_lost, c.outliers)?;
-    f.flush()
 }

@@ -302,7 +302,7 @@ fn cmd_plan(
     // Written into a temporary folder beside the target, then renamed: a folder named
     // `out` is complete or absent, and nothing but an earlier plan record is replaced.
     let t1 = Instant::now();
-    float_shared::output::write_all(&plan, staged.dir(), dt)
+    float_shared::records::plan::write_plan(&plan, staged.dir(), dt)
         .map_err(|e| runtime(format!("writing {}: {e}", out.display())))?;
     staged.commit().map_err(folder_failure)?;
     let t_write = t1.elapsed();

@@ -7,11 +7,10 @@
 //! the step log to `events.csv` in the run folder, flushed as written. On SIGTERM its
 //! last command ends the stream (hold, `end = 1`): the actuator goes safe at once.
 
-use std::io::Write;
 use std::process::ExitCode;
 
-use anyhow::Context;
 use float_processes::supervisor::{Supervisor, SupervisorInputs};
+use float_shared::records::{EventRow, TableError, TableWriter, EVENTS};
 use float_shared::rig::runner::{self, Cycle, NoExtra, Take};
 use float_shared::rig::sys::now_ns;
 use float_shared::wire::{topics, HealthState};
@@ -24,16 +23,12 @@ fn main() -> ExitCode {
         let command = p.node.publisher(&topics::COMMAND)?;
         let membership = p.node.publisher(&topics::MEMBERSHIP)?;
         let mut sup = Supervisor::new(&p.scenario, &p.rig.supervisor, p.rig.plant.prismatic_s);
-        let mut log = match &p.args.run_dir {
-            Some(d) => {
-                let path = d.join("events.csv");
-                let f = std::fs::File::create(&path).with_context(|| path.display().to_string())?;
-                let mut f = std::io::BufWriter::new(f);
-                writeln!(f, "t,step,primitive,event,rs_vx,rs_vy,rs_omega,ms_vx,ms_vy,ms_omega,as_vx,as_vy,as_omega")?;
-                Some(f)
-            }
-            None => None,
-        };
+        let mut log = p
+            .args
+            .run_dir
+            .as_deref()
+            .map(|d| EVENTS.create(d))
+            .transpose()?;
         status.send(sup.status())?;
         p.set_health(HealthState::Ready, "waiting for estimates")?;
         let mut switches = Vec::new();
@@ -83,8 +78,8 @@ fn main() -> ExitCode {
         let mut last = sup.final_command();
         last.stamp.sent_ns = now_ns();
         command.send(last)?;
-        if let Some(mut f) = log {
-            f.flush()?;
+        if let Some(w) = log.as_mut() {
+            w.flush()?;
         }
         p.set_health(HealthState::Stopped, "stopped: command stream ended (hold)")?;
         Ok(())
@@ -92,24 +87,20 @@ fn main() -> ExitCode {
 }
 
 /// Appends the supervisor's new log lines to `events.csv`, flushed.
-fn write_log(f: &mut impl Write, sup: &mut Supervisor) -> std::io::Result<()> {
+fn write_log(w: &mut TableWriter<EventRow>, sup: &mut Supervisor) -> Result<(), TableError> {
     let lines = sup.take_log();
     for l in &lines {
-        write!(
-            f,
-            "{},{},{},{}",
-            l.t,
-            l.step,
-            l.primitive,
-            l.event.replace(',', ";")
-        )?;
-        for x in l.rates.iter().flatten() {
-            write!(f, ",{x}")?;
-        }
-        writeln!(f)?;
+        w.write(&EventRow {
+            t: l.t,
+            step: l.step,
+            primitive: l.primitive.to_string(),
+            event: l.event.clone(),
+            node: None,
+            rates: l.rates,
+        })?;
     }
     if !lines.is_empty() {
-        f.flush()?;
+        w.flush()?;
     }
     Ok(())
 }
