@@ -1,9 +1,9 @@
 //! Criterion benchmarks of the per-cycle compute of every process of the rig, on the real
 //! data of a closed-loop run, and of one whole cycle.
 //!
-//! The set-up runs the L assembly closed loop in process, as `closed_loop::run` does
-//! (plant simulation, PSD acquisition, estimator, supervisor, actuator, in the lockstep
-//! order, `config/rig.toml`), and records every tick's inputs and outputs up to the end
+//! The set-up runs the L assembly closed loop in process through every stage's step
+//! (`tests/common/closed_loop.rs`: plant simulation, PSD acquisition, estimator,
+//! supervisor, actuator, in the lockstep order, `config/rig.toml`), and records every tick's inputs and outputs up to the end
 //! of the first PDK propulsion. The benchmarked window is that propulsion, from its first
 //! tracking tick to the tick before the docking arm is lowered: the supervisor tracks the
 //! planned cubic with feedforward and PD feedback, allocates the nozzles, and re-plans the
@@ -27,19 +27,20 @@ use std::time::{Duration, Instant};
 
 use criterion::{criterion_group, criterion_main, Bencher, Criterion};
 use float_plant::PlantSim;
-use float_processes::acquire::{Acquisition, AcquisitionConfig};
-use float_processes::actuator::Actuator;
-use float_processes::estimator::Estimator;
-use float_processes::supervisor::Supervisor;
+use float_processes::stages::actuator::ActuatorStage;
+use float_processes::stages::estimator::{Estimator, EstimatorInputs};
+use float_processes::stages::psd::Acquisition;
+use float_processes::stages::supervisor::{Supervisor, SupervisorInputs};
 use float_shared::rig::RigConfig;
 use float_shared::scenario::Scenario;
 use float_shared::wire::{
-    Bulbs, EncoderFrame, Estimate, PsdFrame, ServoCommand, SupervisorCommand, SupervisorStatus,
-    ValveCommand,
+    EncoderFrame, Primitive, PsdFrame, ServoCommand, SupervisorStatus, ValveCommand,
 };
 
-/// `SupervisorStatus::primitive` of a PDK step.
-const PDK: u8 = 5;
+#[path = "../tests/common/closed_loop.rs"]
+mod closed_loop;
+use closed_loop::{frames, Chain, Loop, TickOut};
+
 /// Longest closed-loop run of the set-up (ticks): far more than the first PDK needs.
 const MAX_TICKS: usize = 20_000;
 
@@ -48,78 +49,19 @@ const MAX_TICKS: usize = 20_000;
 struct Tick {
     psd: PsdFrame,
     enc: EncoderFrame,
-    bulbs: Bulbs,
     /// The supervisor status and the valve command of the tick before (estimator inputs).
     status_in: Option<SupervisorStatus>,
     valves_in: Option<ValveCommand>,
-    est: Estimate,
-    cmd: SupervisorCommand,
-    status: SupervisorStatus,
-    valves: ValveCommand,
-    servos: ServoCommand,
+    out: TickOut,
     /// RK4 steps per physics step the plant used in this tick.
     n_int: usize,
     /// The supervisor re-planned after this tick's command.
     replanned: bool,
 }
 
-/// The processes of the loop, without the plant.
-struct Chain {
-    acq: Acquisition,
-    est: Estimator,
-    sup: Supervisor,
-    act: Actuator,
-    last_valves: Option<ValveCommand>,
-    last_status: Option<SupervisorStatus>,
-}
-
-impl Chain {
-    /// The compute of one tick, as `closed_loop::run` does it, on the tick's frames.
-    #[inline]
-    fn tick(
-        &mut self,
-        psd: &PsdFrame,
-        enc: &EncoderFrame,
-    ) -> (SupervisorCommand, ValveCommand, ServoCommand) {
-        let bulbs = self.acq.convert(psd);
-        if let Some(s) = &self.last_status {
-            self.est.set_supervisor(s);
-        }
-        if let Some(v) = &self.last_valves {
-            self.est.set_valves(v);
-        }
-        self.est.set_encoders(enc);
-        let e = self.est.update(&bulbs);
-        let cmd = self.sup.update(&e, enc);
-        self.sup.after_command();
-        self.last_status = Some(self.sup.status());
-        self.act.on_command(&cmd, enc.stamp.tick);
-        let (v, s) = self.act.cycle(enc.stamp);
-        self.last_valves = Some(v);
-        black_box(self.sup.take_log());
-        (cmd, v, s)
-    }
-}
-
-/// The plant and the processes: the closed loop.
-struct Loop {
-    sim: PlantSim,
-    chain: Chain,
-}
-
-impl Loop {
-    /// One tick of the closed loop: the plant's sensor frames, the processes, the plant's
-    /// step.
-    #[inline]
-    fn tick(&mut self) -> (PsdFrame, EncoderFrame, SupervisorCommand) {
-        let tick_ns = (self.sim.time() * 1e9).round() as u64;
-        let mut enc = self.sim.encoder_frame();
-        let mut psd = self.sim.psd_frame();
-        enc.stamp.tick_ns = tick_ns;
-        psd.stamp.tick_ns = tick_ns;
-        let (cmd, v, s) = self.chain.tick(&psd, &enc);
-        self.sim.step(&v, &s).expect("plant tick");
-        (psd, enc, cmd)
+impl Tick {
+    fn outputs(&self) -> (ValveCommand, ServoCommand) {
+        (self.out.valves, self.out.servos)
     }
 }
 
@@ -136,28 +78,7 @@ struct Setup {
     sim: PlantSim,
     acq: Acquisition,
     est: Estimator,
-    act: Actuator,
-}
-
-fn new_processes(sc: &Scenario, rig: &RigConfig) -> (PlantSim, Chain) {
-    let sim = PlantSim::new(sc, rig).expect("plant");
-    let cal = float_processes::calibrate::read(&rig.resolve(&rig.psd.calibration))
-        .expect("PSD calibration");
-    let acq = Acquisition::new(cal, AcquisitionConfig::from_rig(rig, &sc.model.granite));
-    let est = Estimator::from_rig(sc, rig);
-    let sup = Supervisor::new(sc, &rig.supervisor, rig.plant.prismatic_s);
-    let act = Actuator::for_model(&rig.actuator, rig.period_ns(), &sc.model).expect("actuator");
-    (
-        sim,
-        Chain {
-            acq,
-            est,
-            sup,
-            act,
-            last_valves: None,
-            last_status: None,
-        },
-    )
+    act: ActuatorStage,
 }
 
 impl Setup {
@@ -166,7 +87,8 @@ impl Setup {
         let rig =
             RigConfig::from_file(&Path::new(env!("CARGO_MANIFEST_DIR")).join("../config/rig.toml"))
                 .expect("config/rig.toml");
-        let (mut sim, mut ch) = new_processes(&sc, &rig);
+        let mut sim = PlantSim::new(&sc, &rig).expect("plant");
+        let mut ch = Chain::new(&sc, &rig).expect("processes");
         let mut ticks = Vec::new();
         let mut snaps = Vec::new();
         let mut sup_ns = Vec::new();
@@ -175,7 +97,8 @@ impl Setup {
             // The window starts at the first tracking tick of the first PDK: the tick
             // after the one that planned the step (progress 0).
             let planned = ticks.last().is_some_and(|t: &Tick| {
-                t.status.primitive == PDK && t.status.step <= 1 && t.status.progress == 0.0
+                let s = t.out.status;
+                s.step_primitive() == Ok(Primitive::Pdk) && s.step <= 1 && s.progress == 0.0
             });
             if planned && snaps.is_empty() {
                 snaps.push((
@@ -186,51 +109,28 @@ impl Setup {
                     ch.act.clone(),
                 ));
             }
-            let tick_ns = (sim.time() * 1e9).round() as u64;
-            let mut enc = sim.encoder_frame();
-            let mut psd = sim.psd_frame();
-            enc.stamp.tick_ns = tick_ns;
-            psd.stamp.tick_ns = tick_ns;
+            let (psd, enc) = frames(&mut sim);
             let (status_in, valves_in) = (ch.last_status, ch.last_valves);
-            let bulbs = ch.acq.convert(&psd);
-            if let Some(s) = &status_in {
-                ch.est.set_supervisor(s);
-            }
-            if let Some(v) = &valves_in {
-                ch.est.set_valves(v);
-            }
-            ch.est.set_encoders(&enc);
-            let e = ch.est.update(&bulbs);
-            let t0 = Instant::now();
             let replans = ch.sup.replans();
-            let cmd = ch.sup.update(&e, &enc);
-            ch.sup.after_command();
-            let replanned = ch.sup.replans() != replans;
+            let t0 = Instant::now();
+            let out = ch.tick(&psd, &enc);
+            // The whole chain's time; the supervisor dominates the re-planning ticks.
             sup_ns.push(t0.elapsed().as_nanos() as u64);
-            let status = ch.sup.status();
-            ch.last_status = Some(status);
-            ch.act.on_command(&cmd, enc.stamp.tick);
-            let (valves, servos) = ch.act.cycle(enc.stamp);
-            ch.last_valves = Some(valves);
+            let replanned = ch.sup.replans() != replans;
             let n_int = sim.integration_substeps();
-            sim.step(&valves, &servos).expect("plant tick");
+            sim.step(&out.valves, &out.servos).expect("plant tick");
             ch.sup.take_log();
             ticks.push(Tick {
                 psd,
                 enc,
-                bulbs,
                 status_in,
                 valves_in,
-                est: e,
-                cmd,
-                status,
-                valves,
-                servos,
+                out,
                 n_int,
                 replanned,
             });
             // The window ends when the docking arm goes down.
-            if !snaps.is_empty() && cmd.prismatic.iter().any(|&p| p != 0) {
+            if !snaps.is_empty() && out.command.prismatic.iter().any(|&p| p != 0) {
                 b = Some(ticks.len() - 1);
                 break;
             }
@@ -253,13 +153,13 @@ impl Setup {
         let period = rig.period_ns() as f64 * 1e-9;
         let open = ticks[a..b]
             .iter()
-            .filter(|t| t.valves.on_ns.iter().any(|&o| o > 0))
+            .filter(|t| t.out.valves.on_ns.iter().any(|&o| o > 0))
             .count();
         eprintln!(
             "cycle bench: window = first PDK propulsion, ticks {a}..{b} (t = {:.2} .. {:.2} s, \
              {} ticks, {open} with a valve open), {n_re} re-planning ticks at t = {:.2?} s; \
-             supervisor in the recording run (one call each): typical {:.2} us (mean), \
-             re-plans {:.0?} us; plant RK4 steps per physics step (ticks with 1, 2, 3, 4+): \
+             the processes in the recording run (one call each): typical {:.2} us (mean), \
+             re-planning ticks {:.0?} us; plant RK4 steps per physics step (ticks with 1, 2, 3, 4+): \
              {:?}; {} physics steps per tick",
             a as f64 * period,
             b as f64 * period,
@@ -304,7 +204,7 @@ impl Setup {
     fn supervisor(&self) -> Supervisor {
         let mut sup = Supervisor::new(&self.sc, &self.rig.supervisor, self.rig.plant.prismatic_s);
         for t in &self.ticks[..self.a] {
-            sup.update(&t.est, &t.enc);
+            sup.step(sup_inputs(t));
             sup.after_command();
             sup.take_log();
         }
@@ -340,13 +240,35 @@ impl Setup {
         let mut ch = self.chain();
         let mut lp = self.closed_loop();
         for t in self.window() {
-            assert_eq!(sup.update(&t.est, &t.enc), t.cmd, "supervisor replay");
+            assert_eq!(
+                sup.step(sup_inputs(t)).command,
+                t.out.command,
+                "supervisor replay"
+            );
             sup.after_command();
             sup.take_log();
-            let out = (t.cmd, t.valves, t.servos);
-            assert_eq!(ch.tick(&t.psd, &t.enc), out, "processes replay");
-            assert_eq!(lp.tick(), (t.psd, t.enc, t.cmd), "closed-loop replay");
+            assert_eq!(ch.tick(&t.psd, &t.enc), t.out, "processes replay");
+            assert_eq!(lp.tick(), (t.psd, t.enc, t.out), "closed-loop replay");
         }
+    }
+}
+
+/// The supervisor's inputs of a recorded tick.
+fn sup_inputs(t: &Tick) -> SupervisorInputs<'_> {
+    SupervisorInputs {
+        estimate: &t.out.estimate,
+        encoders: std::slice::from_ref(&t.enc),
+    }
+}
+
+/// The estimator's inputs of a recorded tick.
+fn est_inputs(t: &Tick) -> EstimatorInputs<'_> {
+    EstimatorInputs {
+        bulbs: &t.out.bulbs,
+        encoders: std::slice::from_ref(&t.enc),
+        valves: t.valves_in.as_slice(),
+        status: t.status_in.as_slice(),
+        membership: &[],
     }
 }
 
@@ -402,20 +324,12 @@ fn benches(c: &mut Criterion) {
     });
     g.bench_function("estimator_update", |b| {
         replay(b, n, &all, &|| s.est.clone(), |est, k| {
-            let t = &w[k];
-            if let Some(st) = &t.status_in {
-                est.set_supervisor(st);
-            }
-            if let Some(v) = &t.valves_in {
-                est.set_valves(v);
-            }
-            est.set_encoders(&t.enc);
-            est.update(&t.bulbs)
+            est.step(est_inputs(&w[k]))
         })
     });
     g.bench_function("supervisor_typical", |b| {
         replay(b, n, &typical, &|| s.supervisor(), |sup, k| {
-            let c = sup.update(&w[k].est, &w[k].enc);
+            let c = sup.step(sup_inputs(&w[k]));
             sup.after_command();
             c
         })
@@ -424,7 +338,7 @@ fn benches(c: &mut Criterion) {
         // The cycle that re-plans: its command, then the re-plan after it (off the
         // latency path in the process, but on the same CPU).
         replay(b, n, &replan, &|| s.supervisor(), |sup, k| {
-            let c = sup.update(&w[k].est, &w[k].enc);
+            let c = sup.step(sup_inputs(&w[k]));
             sup.after_command();
             c
         })
@@ -432,8 +346,8 @@ fn benches(c: &mut Criterion) {
     g.bench_function("actuator_step", |b| {
         replay(b, n, &all, &|| s.act.clone(), |act, k| {
             let t = &w[k];
-            act.on_command(&t.cmd, t.enc.stamp.tick);
-            act.cycle(t.enc.stamp)
+            act.offer(std::slice::from_ref(&t.out.command), t.enc.stamp.tick);
+            act.step(t.enc.stamp)
         })
     });
     g.finish();
@@ -450,10 +364,10 @@ fn benches(c: &mut Criterion) {
     // commands.
     g.bench_function("plant", |b| {
         replay(b, n, &typical, &|| s.sim.clone(), |sim, k| {
-            let t = &w[k];
+            let (valves, servos) = w[k].outputs();
             black_box(sim.encoder_frame());
             black_box(sim.psd_frame());
-            sim.step(&t.valves, &t.servos).expect("plant tick")
+            sim.step(&valves, &servos).expect("plant tick")
         })
     });
     // The processes and the plant's tick: the closed loop.

@@ -4,6 +4,9 @@
 use float_shared::rig::RigConfig;
 use float_shared::scenario::Scenario;
 
+#[path = "../tests/common/closed_loop.rs"]
+mod closed_loop;
+
 fn main() {
     let rig = RigConfig::from_file(std::path::Path::new("config/rig.toml")).unwrap();
     let sc = Scenario::from_file(&rig.resolve(&rig.scenario)).unwrap();
@@ -11,7 +14,7 @@ fn main() {
         .nth(1)
         .and_then(|s| s.parse().ok())
         .unwrap_or(15000);
-    let r = float_processes::closed_loop::run(
+    let r = closed_loop::run(
         &sc,
         &rig,
         max,

@@ -1,13 +1,13 @@
-//! The `float` command line and the rig's processes.
-pub mod acquire;
-pub mod actuator;
-pub mod bench;
-pub mod calibrate;
-pub mod closed_loop;
-pub mod console;
-pub mod estimator;
-pub mod plot;
-pub mod replay;
-pub mod summary;
-pub mod supervisor;
-pub mod up;
+//! The rig's processes and the `float` command line.
+//!
+//! - [`stages`]: the control path, one library per process, each with a typed step and no
+//!   IPC: PSD acquisition ([`stages::psd`]), estimator, supervisor, actuator, and the replay
+//!   source on the boundary side. The process binaries (`src/bin/`) are wiring around them
+//!   on the shared runner ([`float_shared::rig::runner`]).
+//! - [`tools`]: the `float` commands: `up` (the process set), `bench`, `plot`, `calibrate`
+//!   and the run's summary.
+
+#![warn(missing_docs)]
+
+pub mod stages;
+pub mod tools;

@@ -1,11 +1,11 @@
-//! The actuator's logic (`float_processes::actuator`): impulse tracking of both
+//! The actuator's logic (`float_processes::stages::actuator`): impulse tracking of both
 //! modulations, the watchdog, input validation, output bounds (property test), and the
 //! cost of a cycle (time, no allocation).
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
-use float_processes::actuator::{
+use float_processes::stages::actuator::{
     Actuator, Reason, Reject, State, Verdict, PWPF_THRESHOLD, RESUME_COMMANDS,
 };
 use float_shared::rig::{ActuatorConfig, Modulation};

@@ -14,11 +14,11 @@
 use std::path::Path;
 use std::sync::OnceLock;
 
-use float_processes::acquire::{Acquisition, AcquisitionConfig};
-use float_processes::calibrate::{self, measure, psd_center, Gauss};
-use float_processes::estimator::{
+use float_processes::stages::estimator::{
     encoder_counts, Estimator, EstimatorCounters, EstimatorOptions, AS, MS, RS,
 };
+use float_processes::stages::psd::{Acquisition, AcquisitionConfig};
+use float_processes::tools::calibrate::{self, measure, psd_center, Gauss};
 use float_shared::geom::wrap_angle;
 use float_shared::model::TableId;
 use float_shared::plan::{self, Motion, Plan, Segment};

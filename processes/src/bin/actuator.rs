@@ -12,7 +12,7 @@
 use std::process::ExitCode;
 use std::time::Instant;
 
-use float_processes::actuator::{Actuator, ActuatorStage, Awaited};
+use float_processes::stages::actuator::{Actuator, ActuatorStage, Awaited};
 use float_shared::rig::runner::{self, Cycle, NoExtra};
 use float_shared::rig::sys::now_ns;
 use float_shared::wire::{topics, HealthState};

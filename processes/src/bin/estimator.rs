@@ -9,7 +9,7 @@
 
 use std::process::ExitCode;
 
-use float_processes::estimator::{Estimator, EstimatorInputs, MembershipOutcome};
+use float_processes::stages::estimator::{Estimator, EstimatorInputs, MembershipOutcome};
 use float_shared::records::{EstimateRow, SystemEstimate, ESTIMATES};
 use float_shared::rig::runner::{self, Cycle, NoExtra, Take};
 use float_shared::rig::sys::now_ns;

@@ -197,7 +197,7 @@ fn main() -> ExitCode {
             synthesize,
             out,
         } => cmd_calibrate(&rig, points.as_deref(), synthesize, out.as_deref()),
-        Cmd::Plot { dir } => float_processes::plot::plot(&dir)
+        Cmd::Plot { dir } => float_processes::tools::plot::plot(&dir)
             .map(|files| {
                 for f in files {
                     say!("wrote {}", f.display());
@@ -314,7 +314,8 @@ fn cmd_plan(
         out.display()
     );
     if plot {
-        let files = float_processes::plot::plot(out).map_err(|e| runtime(format!("{e:#}")))?;
+        let files =
+            float_processes::tools::plot::plot(out).map_err(|e| runtime(format!("{e:#}")))?;
         for f in files {
             say!("wrote {}", f.display());
         }
@@ -330,7 +331,7 @@ fn cmd_up(
     quiet: bool,
 ) -> Result<(), Failure> {
     if check {
-        let (cfg, sc) = float_processes::up::check(rig).map_err(bad_input)?;
+        let (cfg, sc) = float_processes::tools::up::check(rig).map_err(bad_input)?;
         if let Some(o) = &out {
             folder::check(o, Kind::Run).map_err(folder_failure)?;
         }
@@ -345,20 +346,20 @@ fn cmd_up(
         );
         return Ok(());
     }
-    float_processes::up::check(rig).map_err(bad_input)?;
+    float_processes::tools::up::check(rig).map_err(bad_input)?;
     if let Some(o) = &out {
         folder::check(o, Kind::Run).map_err(folder_failure)?;
     }
     float_shared::ipc::install_termination_handler();
-    let opts = float_processes::up::UpOptions {
+    let opts = float_processes::tools::up::UpOptions {
         out,
         max_wall: max_wall.map(std::time::Duration::from_secs_f64),
         quiet,
         ..Default::default()
     };
     let (dir, outcome) =
-        float_processes::up::up(rig, &opts).map_err(|e| runtime(format!("{e:#}")))?;
-    use float_processes::up::Outcome;
+        float_processes::tools::up::up(rig, &opts).map_err(|e| runtime(format!("{e:#}")))?;
+    use float_processes::tools::up::Outcome;
     match outcome {
         Outcome::Done => Ok(()),
         Outcome::Interrupted => Err(Failure {
@@ -375,7 +376,7 @@ fn cmd_calibrate(
     synthesize: bool,
     out: Option<&Path>,
 ) -> Result<(), Failure> {
-    use float_processes::calibrate;
+    use float_processes::tools::calibrate;
     let cfg = float_shared::rig::RigConfig::from_file(rig).map_err(bad_input)?;
     let sc = Scenario::from_file(&cfg.resolve(&cfg.scenario)).map_err(bad_input)?;
     let pts = match (points, synthesize) {
@@ -408,8 +409,8 @@ fn bench_options(
     placement: Option<String>,
     stall_us: f64,
     out: Option<PathBuf>,
-) -> float_processes::bench::BenchOptions {
-    float_processes::bench::BenchOptions {
+) -> float_processes::tools::bench::BenchOptions {
+    float_processes::tools::bench::BenchOptions {
         rig,
         rate,
         duration,
@@ -424,12 +425,12 @@ fn bench_options(
 }
 
 fn cmd_bench(
-    mut opts: float_processes::bench::BenchOptions,
+    mut opts: float_processes::tools::bench::BenchOptions,
     wait: Option<&str>,
     skip_lockstep: bool,
     fifo: Option<u8>,
 ) -> Result<(), Failure> {
-    use float_processes::bench;
+    use float_processes::tools::bench;
     opts.wait = match wait {
         None => None,
         Some(w) => Some(float_shared::rig::WaitMode::parse(w).ok_or_else(|| {

@@ -8,7 +8,7 @@
 use std::process::ExitCode;
 
 use anyhow::Context;
-use float_processes::acquire::{Acquisition, AcquisitionConfig};
+use float_processes::stages::psd::{Acquisition, AcquisitionConfig};
 use float_shared::rig::runner::{self, Cycle, NoExtra, Take};
 use float_shared::rig::sys::now_ns;
 use float_shared::wire::{topics, HealthState};
@@ -16,7 +16,7 @@ use float_shared::wire::{topics, HealthState};
 fn main() -> ExitCode {
     runner::run::<NoExtra>("psd", "psd", "psd", |p| {
         let cal_path = p.rig.resolve(&p.rig.psd.calibration);
-        let cal = float_processes::calibrate::read(&cal_path)
+        let cal = float_processes::tools::calibrate::read(&cal_path)
             .context("run `float calibrate` to make one")?;
         let config = AcquisitionConfig::from_rig(&p.rig, &p.scenario.model.granite);
         let mut acq = Acquisition::new(cal, config);

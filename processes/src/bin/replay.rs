@@ -3,7 +3,7 @@
 //!
 //! For each recorded tick it publishes the encoder frame and then the PSD frame (as the
 //! plant does), waits for the live actuation of that tick (lockstep), and compares it
-//! with the recorded one ([`float_processes::replay`]). It writes `replay.csv` (per tick:
+//! with the recorded one ([`float_processes::stages::replay`]). It writes `replay.csv` (per tick:
 //! whether valves and servos matched) and `replay_summary.toml` into the run folder and
 //! exits 0 at the end of the log. It stands where the plant stands: its node, health and
 //! CPU are the plant's.
@@ -12,7 +12,7 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
 
-use float_processes::replay::Replay;
+use float_processes::stages::replay::Replay;
 use float_shared::rig::hardware::{ActuationLatch, TickClock};
 use float_shared::rig::runner::{self, Cycle};
 use float_shared::rig::sys::now_ns;

@@ -9,7 +9,7 @@
 
 use std::process::ExitCode;
 
-use float_processes::supervisor::{Supervisor, SupervisorInputs};
+use float_processes::stages::supervisor::{Supervisor, SupervisorInputs};
 use float_shared::records::{EventRow, TableError, TableWriter, EVENTS};
 use float_shared::rig::runner::{self, Cycle, NoExtra, Take};
 use float_shared::rig::sys::now_ns;

@@ -12,6 +12,6 @@ pub fn line(args: std::fmt::Arguments<'_>) {
 /// `println!` for the command line: see [`line`].
 #[macro_export]
 macro_rules! say {
-    () => { $crate::console::line(format_args!("")) };
-    ($($t:tt)*) => { $crate::console::line(format_args!($($t)*)) };
+    () => { $crate::tools::console::line(format_args!("")) };
+    ($($t:tt)*) => { $crate::tools::console::line(format_args!($($t)*)) };
 }

@@ -51,7 +51,7 @@ impl Default for UpOptions {
     }
 }
 
-pub use crate::summary::Outcome;
+pub use crate::tools::summary::Outcome;
 
 /// The processes of the set, in start order (the boundary last).
 const CONSUMERS: [&str; 4] = ["actuator", "supervisor", "estimator", "psd"];
@@ -138,7 +138,7 @@ pub fn check(rig_path: &Path) -> Result<(RigConfig, Scenario), String> {
     let sc = Scenario::from_file(&rig.resolve(&rig.scenario)).map_err(|e| e.to_string())?;
     let cal = rig.resolve(&rig.psd.calibration);
     if matches!(rig.boundary, Boundary::Plant) {
-        crate::calibrate::read(&cal)
+        crate::tools::calibrate::read(&cal)
             .map_err(|e| format!("{}: psd.calibration: {e}", rig_path.display()))?;
     }
     if let Boundary::Replay { log } = &rig.boundary {
@@ -369,7 +369,7 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
     transport::remove_domain_management(&rig.domain);
     let outcome = result?;
     let summary =
-        crate::summary::write(&dir, &sc, &rig, &outcome, wall, &exits, &restarts, &healths)?;
+        crate::tools::summary::write(&dir, &sc, &rig, &outcome, wall, &exits, &restarts, &healths)?;
     say(&summary);
     Ok((dir, outcome))
 }

@@ -110,7 +110,7 @@ impl Estimator {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::estimator::{encoder_counts, RS};
+    use crate::stages::estimator::{encoder_counts, RS};
     use float_shared::geom::Pose;
     use float_shared::model::{ArmId, TableId};
     use float_shared::rig::EstimatorConfig;

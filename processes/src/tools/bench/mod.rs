@@ -3,7 +3,7 @@
 //!
 //! One run does, in this order, on the same wait strategy and CPU placement:
 //!
-//! 1. **The rig** in `realtime` for `--duration` seconds, started by [`crate::up::up`] from
+//! 1. **The rig** in `realtime` for `--duration` seconds, started by [`crate::tools::up::up`] from
 //!    a rig file derived from the user's (`bench_rig.toml`: clock, rate, `[timing]` with
 //!    `record = true`), so it is exactly what `float up` runs with that file. Every process
 //!    writes one [`TickRecord`] per tick; they are joined by tick into the end-to-end
@@ -53,7 +53,7 @@ use float_shared::ipc::WaitMode;
 use float_shared::records::folder;
 use float_shared::rig::RigConfig;
 
-use crate::up::{self, Outcome, UpOptions};
+use crate::tools::up::{self, Outcome, UpOptions};
 use baselines::{hop_kinds, run_baselines, HopKind};
 use stalls::{segment, stalls, DetectorLog, Detectors, Segment};
 use stats::{read_ticks, rig_figures, RigFigures, Series, Tick};
@@ -141,7 +141,7 @@ pub fn run(pr: &Prepared) -> Result<PathBuf> {
     let dir = o
         .out
         .clone()
-        .unwrap_or_else(|| crate::up::default_run_dir("bench"));
+        .unwrap_or_else(|| crate::tools::up::default_run_dir("bench"));
     let dir = folder::create_in_place(&dir, folder::Kind::Bench)?;
     let base_s = o.baseline_duration.unwrap_or(o.duration);
     let (kind_of, kinds) = hop_kinds(pr.cpus);

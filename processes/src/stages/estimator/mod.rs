@@ -365,7 +365,7 @@ impl Estimator {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::calibrate::Gauss;
+    use crate::tools::calibrate::Gauss;
     use float_shared::wire::{Bulbs, EncoderFrame, MAX_BULBS};
 
     fn scenario() -> Scenario {

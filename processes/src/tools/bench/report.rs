@@ -19,7 +19,7 @@ use super::stalls::overlaps;
 use super::stats::{d, Fate, RigFigures, Series, HOPS};
 use super::{Prepared, Results, WARMUP_TICKS};
 use crate::say;
-use crate::up::Outcome;
+use crate::tools::up::Outcome;
 
 /// The table's quantiles and their column names.
 const QUANTILES: [(f64, &str); 5] = [
@@ -525,7 +525,7 @@ fn plot_latency_cdf(dir: &Path, pr: &Prepared, r: &Results) -> Result<()> {
     let Results { rf, bases, .. } = r;
     let e2e = rf.get("e2e");
     let get = |name: &str| rf.get(name);
-    crate::plot::register_font()?;
+    crate::tools::plot::register_font()?;
     let mut plotted: Vec<(String, &Series, bool)> = vec![("end to end".into(), e2e, false)];
     for (i, h) in HOPS.iter().enumerate() {
         plotted.push((

@@ -392,7 +392,7 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    const SHIPPED: &str = include_str!("../../config/psd_calibration.toml");
+    const SHIPPED: &str = include_str!("../../../config/psd_calibration.toml");
 
     proptest! {
         #![proptest_config(ProptestConfig { cases: 256, ..ProptestConfig::default() })]

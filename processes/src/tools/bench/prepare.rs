@@ -11,7 +11,7 @@ use float_shared::records::folder;
 use float_shared::rig::{Boundary, Placement, RigConfig};
 
 use super::{BenchOptions, Prepared};
-use crate::up;
+use crate::tools::up;
 
 /// `p` made absolute (as given when that fails).
 fn abs_string(p: &Path) -> String {

@@ -243,7 +243,7 @@ impl Acquisition {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::calibrate::{measure, psd_center, synthesize, Gauss};
+    use crate::tools::calibrate::{measure, psd_center, synthesize, Gauss};
     use float_shared::wire::Stamp;
 
     fn setup() -> (RigConfig, Granite, Acquisition) {

@@ -1,0 +1,11 @@
+//! The `float` commands other than `plan` (which is the planner of `float_shared`):
+//! `float up` starts and supervises the process set, `float bench` measures it, `float
+//! plot` draws a record folder, `float calibrate` fits the PSD calibration; the run's
+//! summary and the command line's printing.
+
+pub mod bench;
+pub mod calibrate;
+pub mod console;
+pub mod plot;
+pub mod summary;
+pub mod up;
