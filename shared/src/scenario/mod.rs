@@ -19,7 +19,7 @@ use crate::model::{
 };
 
 /// The built-in default scenario: the paper's Section 4.1 L assembly.
-pub const DEFAULT_SCENARIO: &str = include_str!("../../config/l_assembly.toml");
+pub const DEFAULT_SCENARIO: &str = include_str!("../../../config/l_assembly.toml");
 
 /// What to do when a cubic propulsion asks for more thrust than the nozzles give.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
