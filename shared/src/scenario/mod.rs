@@ -1,15 +1,27 @@
 //! Scenario files: the units, their initial state, the assembly sequence and the strategy.
 //!
 //! A scenario is TOML (see `config/l_assembly.toml` and the README). Reading it fails
-//! loudly: unknown keys, missing fields and wrong types are rejected by the parser with
-//! the line and the key; then [`Scenario::validate`] collects every semantic problem
-//! (non-finite or non-positive masses, unknown workpieces or slots...) with the path of
-//! the field or the step that has it.
+//! loudly, before anything starts: a file over [`limits::MAX_TEXT_BYTES`] is refused
+//! unread; unknown keys, missing fields and wrong types are rejected by the parser with
+//! the line and the key; then every semantic problem is collected with the path of the
+//! field or the step that has it:
+//!
+//! - each field on its own (`validate`): numbers finite and within the bounds of
+//!   [`limits`] (masses of an air-bearing unit, durations, rates, coordinates), outlines
+//!   simple polygons of enough area, inertias that the mass and the outline allow,
+//!   names that are identifiers and unique, counts within their bounds; the references
+//!   between fields; the budgets of simulated time, integration steps and record size;
+//! - where things are at the start (`placement`): slots on their table and apart, parts
+//!   in their slots clear of each other, units on the granite and clear of each other,
+//!   joints within their limits.
+//!
+//! All of it is linear (or `n log n`) in the size of the file. Echoed text is cut to
+//! [`limits::MAX_ECHO`] characters ([`text`]) and at most [`limits::MAX_PROBLEMS`]
+//! problems are listed.
 
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use glam::DVec2;
 use serde::Deserialize;
 
 use crate::geom::Pose;
@@ -17,6 +29,16 @@ use crate::kinematics::Elbow;
 use crate::model::{
     deg, pose_deg, ArmId, Granite, Model, RobotModel, TableId, TableModel, WorkpieceModel,
 };
+
+pub mod limits;
+mod placement;
+pub(crate) mod polygon;
+pub(crate) mod text;
+mod validate;
+
+pub use validate::{check_record, record_bytes, RESERVED_NAMES};
+
+use text::Problems;
 
 /// The built-in default scenario: the paper's Section 4.1 L assembly.
 pub const DEFAULT_SCENARIO: &str = include_str!("../../../config/l_assembly.toml");
@@ -340,13 +362,24 @@ pub fn parse_slot_ref(s: &str) -> Option<(TableId, &str)> {
 }
 
 impl Scenario {
-    /// Reads and validates a scenario file.
+    /// Reads and validates a scenario file. A file longer than [`limits::MAX_TEXT_BYTES`]
+    /// is refused without being read whole.
     pub fn from_file(path: &Path) -> Result<Self, ScenarioError> {
+        use std::io::Read;
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|e| ScenarioError::Io {
+        let io = |e: std::io::Error| ScenarioError::Io {
             file: file.clone(),
             msg: e.to_string(),
-        })?;
+        };
+        let f = std::fs::File::open(path).map_err(io)?;
+        let len = f.metadata().map(|m| m.len()).unwrap_or(0);
+        let mut text = String::new();
+        f.take(limits::MAX_TEXT_BYTES as u64 + 1)
+            .read_to_string(&mut text)
+            .map_err(io)?;
+        if text.len() > limits::MAX_TEXT_BYTES {
+            return Err(too_long(&file, len.max(text.len() as u64)));
+        }
         let stem = path
             .file_stem()
             .map(|s| s.to_string_lossy().into_owned())
@@ -354,74 +387,40 @@ impl Scenario {
         Self::from_str(&text, &file, &stem)
     }
 
-    /// Parses and validates scenario text; `file` names it in messages.
+    /// Parses and validates scenario text; `file` names it in messages, `default_name`
+    /// is the name when the file gives none (characters other than letters, digits, `_`
+    /// and `-` become `_`).
     pub fn from_str(text: &str, file: &str, default_name: &str) -> Result<Self, ScenarioError> {
+        if text.len() > limits::MAX_TEXT_BYTES {
+            return Err(too_long(file, text.len() as u64));
+        }
         let raw: ScenarioFile = toml::from_str(text).map_err(|e| ScenarioError::Parse {
             file: file.to_string(),
-            msg: crate::tomlpath::describe(text, &e),
+            msg: text::clip_parse_message(&crate::tomlpath::describe(text, &e)),
         })?;
-        let mut problems = Vec::new();
-        validate(&raw, &mut problems);
-        let mut initial_slots = Vec::new();
-        let model = Model {
-            robot: raw.robot,
-            tables: [raw.material_table, raw.assembly_table],
-            workpieces: raw.workpieces,
-            granite: raw.granite,
-        };
-        for (name, at) in &raw.initial.workpieces {
-            if model.workpiece_index(name).is_none() {
-                problems.push(format!("initial.workpieces.{name}: unknown workpiece"));
-            }
-            match parse_slot_ref(at) {
-                None => problems.push(format!(
-                    "initial.workpieces.{name}: \"{at}\" is not \"MS:slot\" or \"AS:slot\""
-                )),
-                Some((t, slot)) if model.table(t).slot_index(slot).is_none() => {
-                    problems.push(format!(
-                        "initial.workpieces.{name}: no slot \"{slot}\" on {}",
-                        t.system_name()
-                    ))
-                }
-                _ => {}
-            }
-        }
-        for (i, w) in model.workpieces.iter().enumerate() {
-            match raw
-                .initial
-                .workpieces
-                .get(&w.name)
-                .and_then(|s| parse_slot_ref(s))
-            {
-                Some((t, slot)) => {
-                    if let Some(k) = model.table(t).slot_index(slot) {
-                        if initial_slots.contains(&(t, k)) {
-                            problems.push(format!(
-                                "initial.workpieces.{}: slot \"{slot}\" is already taken",
-                                w.name
-                            ));
-                        }
-                        initial_slots.push((t, k));
-                    }
-                }
-                None if !raw.initial.workpieces.contains_key(&w.name) => problems.push(format!(
-                    "initial.workpieces: workpiece[{i}] \"{}\" has no initial slot",
-                    w.name
-                )),
-                None => {}
-            }
-        }
-        validate_steps(&raw.steps, &model, &mut problems);
+        let mut problems = Problems::default();
+        let index = validate::fields(&raw, &mut problems);
+        let initial = validate::initial_slots(&raw, &index, &mut problems);
+        validate::steps(&raw, &index, &mut problems);
+        placement::check(&raw, &index, &initial, &mut problems);
+        drop(index);
         if !problems.is_empty() {
             return Err(ScenarioError::Invalid {
                 file: file.to_string(),
-                problems,
+                problems: problems.into_vec(),
             });
         }
+        let initial_slots = initial.into_iter().flatten().collect();
+        let name = raw.name.unwrap_or_else(|| sanitized(default_name));
         Ok(Scenario {
-            name: raw.name.unwrap_or_else(|| default_name.to_string()),
+            name,
             settings: raw.settings,
-            model,
+            model: Model {
+                robot: raw.robot,
+                tables: [raw.material_table, raw.assembly_table],
+                workpieces: raw.workpieces,
+                granite: raw.granite,
+            },
             initial: raw.initial,
             initial_slots,
             steps: raw.steps,
@@ -432,285 +431,53 @@ impl Scenario {
     pub fn default_l_assembly() -> Result<Self, ScenarioError> {
         Self::from_str(DEFAULT_SCENARIO, "config/l_assembly.toml", "l_assembly")
     }
-}
 
-fn check_pos(v: f64, path: &str, out: &mut Vec<String>) {
-    if !v.is_finite() || v <= 0.0 {
-        out.push(format!("{path}: must be finite and > 0 (got {v})"));
-    }
-}
-fn check_range(v: f64, lo: f64, hi: f64, path: &str, out: &mut Vec<String>) {
-    if !v.is_finite() || v < lo || v > hi {
-        out.push(format!("{path}: must be within [{lo}, {hi}] (got {v})"));
-    }
-}
-fn check_nonneg(v: f64, path: &str, out: &mut Vec<String>) {
-    if !v.is_finite() || v < 0.0 {
-        out.push(format!("{path}: must be finite and >= 0 (got {v})"));
-    }
-}
-fn check_finite(vs: &[f64], path: &str, out: &mut Vec<String>) {
-    if let Some(v) = vs.iter().find(|v| !v.is_finite()) {
-        out.push(format!("{path}: must be finite (got {v})"));
-    }
-}
-fn check_pose(p: &Pose, path: &str, out: &mut Vec<String>) {
-    check_finite(&[p.p.x, p.p.y, p.theta], path, out);
-}
-fn check_vecs(vs: &[DVec2], path: &str, out: &mut Vec<String>) {
-    for (i, v) in vs.iter().enumerate() {
-        check_finite(&[v.x, v.y], &format!("{path}[{i}]"), out);
-    }
-}
-fn check_outline(vs: &[DVec2], path: &str, out: &mut Vec<String>) {
-    if vs.len() < 3 {
-        out.push(format!("{path}: an outline needs at least 3 vertices"));
-    }
-    check_vecs(vs, path, out);
-}
-
-fn validate(raw: &ScenarioFile, out: &mut Vec<String>) {
-    let s = &raw.settings;
-    check_range(
-        s.integration_step,
-        1e-5,
-        0.1,
-        "settings.integration_step",
-        out,
-    );
-    check_range(s.output_step, 1e-4, 10.0, "settings.output_step", out);
-    check_pos(
-        s.max_propulsion_duration,
-        "settings.max_propulsion_duration",
-        out,
-    );
-    check_pos(s.dock_tolerance, "settings.dock_tolerance", out);
-    check_pos(
-        s.dock_angle_tolerance,
-        "settings.dock_angle_tolerance_deg",
-        out,
-    );
-    let g = &raw.granite;
-    check_finite(&[g.min.x, g.min.y, g.max.x, g.max.y], "granite", out);
-    if g.max.x <= g.min.x || g.max.y <= g.min.y {
-        out.push("granite: max must be above min on both axes".into());
-    }
-    let r = &raw.robot;
-    check_pos(r.base.mass, "robot.base.mass", out);
-    check_pos(r.base.inertia, "robot.base.inertia", out);
-    check_vecs(&[r.base.com], "robot.base.com", out);
-    check_outline(&r.base.outline, "robot.base.outline", out);
-    for (an, a) in [("arm_a", &r.arm_a), ("arm_b", &r.arm_b)] {
-        check_vecs(&[a.shoulder], &format!("robot.{an}.shoulder"), out);
-        check_finite(&[a.zero_angle], &format!("robot.{an}.zero_angle_deg"), out);
-        check_pose(&a.gripper, &format!("robot.{an}.gripper"), out);
-        for (i, l) in a.links.iter().enumerate() {
-            let p = format!("robot.{an}.links[{i}]");
-            check_pos(l.length, &format!("{p}.length"), out);
-            check_pos(l.mass, &format!("{p}.mass"), out);
-            check_pos(l.inertia, &format!("{p}.inertia"), out);
-            check_vecs(&[l.com], &format!("{p}.com"), out);
-        }
-        for (i, [lo, hi]) in a.joint_limits.iter().enumerate() {
-            check_finite(
-                &[*lo, *hi],
-                &format!("robot.{an}.joint_limits_deg[{i}]"),
-                out,
-            );
-            if lo >= hi {
-                out.push(format!(
-                    "robot.{an}.joint_limits_deg[{i}]: min must be below max"
-                ));
-            }
-        }
-    }
-    for (tn, t) in [("thruster_1", &r.thruster_1), ("thruster_2", &r.thruster_2)] {
-        check_vecs(&[t.position], &format!("robot.{tn}.position"), out);
-        check_finite(&[t.axis], &format!("robot.{tn}.axis_deg"), out);
-        check_pos(t.max_thrust, &format!("robot.{tn}.max_thrust"), out);
-    }
-    if (r.thruster_1.position - r.thruster_2.position).length() < 1e-6 {
-        out.push("robot.thruster_2.position: the two thrusters must be at different points (no moment otherwise)".into());
-    }
-    check_vecs(&r.bulbs, "robot.bulbs", out);
-    if r.bulbs.len() != 2 {
-        out.push(format!(
-            "robot.bulbs: the robot has 2 bulbs (got {})",
-            r.bulbs.len()
-        ));
-    }
-    for (tn, t) in [
-        ("material_table", &raw.material_table),
-        ("assembly_table", &raw.assembly_table),
-    ] {
-        check_pos(t.mass, &format!("{tn}.mass"), out);
-        check_pos(t.inertia, &format!("{tn}.inertia"), out);
-        check_vecs(&[t.com], &format!("{tn}.com"), out);
-        check_outline(&t.outline, &format!("{tn}.outline"), out);
-        check_vecs(&t.bulbs, &format!("{tn}.bulbs"), out);
-        if t.bulbs.len() != 2 {
-            out.push(format!(
-                "{tn}.bulbs: a table has 2 bulbs (got {})",
-                t.bulbs.len()
+    /// Whether the record of a plan of this scenario that ends at `t_end` (s), written at
+    /// output step `dt` (s, e.g. `float plan --dt`), stays within
+    /// [`limits::MAX_RECORD_BYTES`]: the message says how large it would be.
+    pub fn check_record(&self, t_end: f64, dt: f64) -> Result<(), String> {
+        if !dt.is_finite() || dt < limits::OUTPUT_STEP[0] || dt > limits::OUTPUT_STEP[1] {
+            return Err(format!(
+                "the output step must be within [{}, {}] s (got {})",
+                text::num(limits::OUTPUT_STEP[0]),
+                text::num(limits::OUTPUT_STEP[1]),
+                text::num(dt)
             ));
         }
-        for (i, sl) in t.slots.iter().enumerate() {
-            check_pose(&sl.pose, &format!("{tn}.slots[{i}].pose"), out);
-            if t.slots[..i].iter().any(|o| o.name == sl.name) {
-                out.push(format!(
-                    "{tn}.slots[{i}].name: duplicate slot \"{}\"",
-                    sl.name
-                ));
-            }
-        }
-    }
-    if raw.workpieces.is_empty() {
-        out.push("workpiece: at least one workpiece is needed".into());
-    }
-    for (i, w) in raw.workpieces.iter().enumerate() {
-        let p = format!("workpiece[{i}]");
-        check_pos(w.mass, &format!("{p}.mass"), out);
-        check_pos(w.inertia, &format!("{p}.inertia"), out);
-        check_outline(&w.outline, &format!("{p}.outline"), out);
-        check_pose(&w.grasp, &format!("{p}.grasp"), out);
-        for (k, f) in w.features.iter().enumerate() {
-            check_pose(&f.pose, &format!("{p}.features[{k}].pose"), out);
-        }
-        if raw.workpieces[..i].iter().any(|o| o.name == w.name) {
-            out.push(format!("{p}.name: duplicate workpiece \"{}\"", w.name));
-        }
-    }
-    let ini = &raw.initial;
-    check_pose(&ini.robot.pose, "initial.robot.pose", out);
-    check_finite(&ini.robot.rates, "initial.robot.rates", out);
-    check_finite(&ini.robot.q, "initial.robot.q_deg", out);
-    for (n, u) in [
-        ("material_table", &ini.material_table),
-        ("assembly_table", &ini.assembly_table),
-    ] {
-        check_pose(&u.pose, &format!("initial.{n}.pose"), out);
-        check_finite(&u.rates, &format!("initial.{n}.rates"), out);
-    }
-    if raw.steps.is_empty() {
-        out.push("step: the sequence is empty".into());
+        validate::check_record(self.model.workpieces.len(), self.steps.len(), t_end, dt)
     }
 }
 
-fn part_ref<'a>(
-    s: &'a str,
-    model: &Model,
-    path: &str,
-    out: &mut Vec<String>,
-) -> Option<(usize, &'a str)> {
-    let Some((w, f)) = s.split_once('.') else {
-        out.push(format!("{path}: \"{s}\" is not \"workpiece.feature\""));
-        return None;
-    };
-    let Some(i) = model.workpiece_index(w) else {
-        out.push(format!("{path}: unknown workpiece \"{w}\""));
-        return None;
-    };
-    if model.workpieces[i].feature(f).is_none() {
-        out.push(format!("{path}: workpiece \"{w}\" has no feature \"{f}\""));
+/// The error for a file longer than [`limits::MAX_TEXT_BYTES`].
+fn too_long(file: &str, len: u64) -> ScenarioError {
+    ScenarioError::Invalid {
+        file: file.to_string(),
+        problems: vec![format!(
+            "the file is {}, more than the {} MiB a scenario may have",
+            text::bytes(len as f64),
+            limits::MAX_TEXT_BYTES >> 20
+        )],
     }
-    Some((i, f))
 }
 
-fn validate_steps(steps: &[Step], model: &Model, out: &mut Vec<String>) {
-    for (k, st) in steps.iter().enumerate() {
-        let p = format!("step[{k}] ({})", st.name());
-        let wp = |name: &str, out: &mut Vec<String>| {
-            if model.workpiece_index(name).is_none() {
-                out.push(format!("{p}.part: unknown workpiece \"{name}\""));
+/// `s` with every character that is not a letter, a digit, `_` or `-` replaced by `_`,
+/// cut to [`limits::MAX_NAME_LEN`] characters (`"scenario"` if empty).
+fn sanitized(s: &str) -> String {
+    let n: String = s
+        .chars()
+        .take(limits::MAX_NAME_LEN)
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '_' || c == '-' {
+                c
+            } else {
+                '_'
             }
-        };
-        let slot = |s: &str, out: &mut Vec<String>| {
-            let name = s.strip_prefix("AS:").unwrap_or(s);
-            if model.table(TableId::Assembly).slot_index(name).is_none() {
-                out.push(format!(
-                    "{p}.slot: the assembly table has no slot \"{name}\""
-                ));
-            }
-        };
-        match st {
-            Step::S {
-                duration,
-                a,
-                b,
-                via,
-                join,
-                ..
-            } => {
-                check_range(*duration, 1e-3, 3600.0, &format!("{p}.duration"), out);
-                for (n, t) in [("a", a), ("b", b)] {
-                    if let Some(t) = t {
-                        check_pose(&t.pose, &format!("{p}.{n}.pose"), out);
-                    }
-                }
-                for (i, v) in via.iter().enumerate() {
-                    check_finite(v, &format!("{p}.via_deg[{i}]"), out);
-                }
-                if let Some([x, y]) = join {
-                    part_ref(x, model, &format!("{p}.join[0]"), out);
-                    part_ref(y, model, &format!("{p}.join[1]"), out);
-                }
-                let n = a.is_some() as u8 + b.is_some() as u8;
-                if (n > 0) as u8 + (!via.is_empty()) as u8 + join.is_some() as u8 != 1 {
-                    out.push(format!(
-                        "{p}: give exactly one of: gripper targets (a, b), via_deg, join"
-                    ));
-                }
-            }
-            Step::P {
-                to,
-                rates,
-                duration,
-                ..
-            } => {
-                check_pose(to, &format!("{p}.to"), out);
-                check_finite(rates, &format!("{p}.rates"), out);
-                check_range(*duration, 1e-2, 3600.0, &format!("{p}.duration"), out);
-            }
-            Step::D { part, arm, slot: s } => {
-                wp(part, out);
-                match (arm, s) {
-                    (Some(_), None) => {}
-                    (None, Some(s)) => slot(s, out),
-                    _ => out.push(format!(
-                        "{p}: give `arm` (a pickup docking) or `slot` (a release docking)"
-                    )),
-                }
-            }
-            Step::K {} | Step::R {} => {}
-            Step::PDK {
-                part,
-                duration,
-                dwell,
-                ms_rates,
-                ..
-            } => {
-                wp(part, out);
-                check_range(*duration, 1e-2, 3600.0, &format!("{p}.duration"), out);
-                check_nonneg(*dwell, &format!("{p}.dwell"), out);
-                check_finite(ms_rates, &format!("{p}.ms_rates"), out);
-            }
-            Step::PDR {
-                part,
-                slot: s,
-                duration,
-                dwell,
-                as_rates,
-            } => {
-                wp(part, out);
-                slot(s, out);
-                check_range(*duration, 1e-2, 3600.0, &format!("{p}.duration"), out);
-                check_nonneg(*dwell, &format!("{p}.dwell"), out);
-                check_finite(as_rates, &format!("{p}.as_rates"), out);
-            }
-            Step::Wait { duration } => {
-                check_range(*duration, 1e-3, 86400.0, &format!("{p}.duration"), out)
-            }
-        }
+        })
+        .collect();
+    if n.is_empty() {
+        "scenario".into()
+    } else {
+        n
     }
 }
 
