@@ -16,6 +16,7 @@ use crate::geom::{rotate, wrap_angle, Pose, Twist};
 use crate::kinematics::{self, RobotInertia, NJ};
 use crate::model::{ArmId, Model, TableId};
 use crate::primitives::{dock_maps, gauss3, Cubic, Inertial, JointPath};
+use crate::scenario::limits::{MAX_INTEGRATION_STEPS, MAX_SIMULATED_TIME};
 use crate::scenario::{OnInfeasible, Scenario, Settings, Step};
 use crate::world::{BodyState, Dock, Holder, Owner, SystemState, World};
 
@@ -345,6 +346,11 @@ struct Planner<'a> {
     settings: &'a Settings,
     world: World,
     t: f64,
+    /// Start time of the run: the plan may last [`MAX_SIMULATED_TIME`] from it.
+    t_start: f64,
+    /// Duration of the self motions and propulsions so far (s): at most
+    /// [`MAX_INTEGRATION_STEPS`] integration steps.
+    integrated: f64,
     step: usize,
     primitive: &'static str,
     segments: Vec<Segment>,
@@ -368,6 +374,11 @@ pub fn run(scenario: &Scenario, progress: &mut dyn FnMut(&StepReport)) -> Result
 
 /// Runs `steps` from the state `world` at time `t0`; step indices in messages and
 /// records start at `first`. The supervisor plans each step this way from its estimate.
+///
+/// The run is bounded as a scenario is ([`crate::scenario::limits`]): it stops with an
+/// error past [`MAX_SIMULATED_TIME`] of simulated time or [`MAX_INTEGRATION_STEPS`]
+/// integration steps of self motion and propulsion (stretched propulsions included; the
+/// stretch search never looks beyond what is left), so its work and memory are bounded.
 pub fn run_from(
     model: &Model,
     settings: &Settings,
@@ -382,6 +393,8 @@ pub fn run_from(
         settings,
         world,
         t: t0,
+        t_start: t0,
+        integrated: 0.0,
         step: first,
         primitive: "init",
         segments: Vec::new(),
@@ -477,8 +490,38 @@ impl<'a> Planner<'a> {
         Ok(())
     }
 
-    /// Appends a segment and advances the world to its end; checks the granite.
+    /// Simulated time left before [`MAX_SIMULATED_TIME`] (s).
+    fn time_left(&self) -> f64 {
+        self.t_start + MAX_SIMULATED_TIME - self.t
+    }
+
+    /// Self motion and propulsion time left before [`MAX_INTEGRATION_STEPS`] (s).
+    fn integration_left(&self) -> f64 {
+        MAX_INTEGRATION_STEPS * self.settings.integration_step - self.integrated
+    }
+
+    /// Counts `duration` seconds of integrated motion against the budget.
+    fn integrate_for(&mut self, duration: f64) -> Result<(), PlanError> {
+        if duration > self.integration_left() * (1.0 + 1e-12) {
+            return Err(self.err(format!(
+                "the self motions and propulsions would pass {MAX_INTEGRATION_STEPS:e} integration steps of {} s ({:.2} s), the most a scenario may take",
+                self.settings.integration_step,
+                MAX_INTEGRATION_STEPS * self.settings.integration_step
+            )));
+        }
+        self.integrated += duration;
+        Ok(())
+    }
+
+    /// Appends a segment and advances the world to its end; checks the granite and the
+    /// simulated time.
     fn push(&mut self, motion: Motion, duration: f64) -> Result<(), PlanError> {
+        if !duration.is_finite() || duration > self.time_left() + 1e-9 {
+            return Err(self.err(format!(
+                "the plan would run past {MAX_SIMULATED_TIME} s of simulated time, the most a scenario may take (the step would end at t = {:.2} s)",
+                self.t + duration
+            )));
+        }
         let seg = Segment {
             step: self.step,
             primitive: self.primitive,
@@ -579,6 +622,7 @@ impl<'a> Planner<'a> {
                     theta: Vec::new(),
                     path,
                 };
+                self.integrate_for(sm.path.duration())?;
                 sm.integrate(self.model, self.world.robot.base.theta);
                 let th0 = self.world.robot.base.theta;
                 let total = sm.path.duration();
@@ -978,6 +1022,13 @@ impl<'a> Planner<'a> {
             };
         let fine = self.settings.integration_step;
         let coarse = (fine * 10.0).max(0.01);
+        // The budgets bound the search: no candidate beyond what the scenario has left.
+        let left = self.time_left().min(self.integration_left());
+        if req > left {
+            return Err(self.err(format!(
+                "a propulsion of {req:.2} s is more than the {left:.2} s the scenario has left ({MAX_SIMULATED_TIME} s of simulated time, {MAX_INTEGRATION_STEPS:e} integration steps)"
+            )));
+        }
         let p = build(self, req, target)?;
         let (t, p) = match feasible(self, &p, req, fine) {
             Ok(()) => (req, p),
@@ -987,7 +1038,8 @@ impl<'a> Planner<'a> {
                         "the cubic propulsion of {req:.2} s asks at t = {tau:.2} s for {e}; lengthen it or set on_infeasible_thrust = \"stretch\""
                     )));
                 }
-                let max = self.settings.max_propulsion_duration;
+                let max_setting = self.settings.max_propulsion_duration;
+                let max = max_setting.min(left);
                 let mut lo = req;
                 let mut hi = req;
                 let ok = |pl: &Self,
@@ -999,6 +1051,11 @@ impl<'a> Planner<'a> {
                 };
                 loop {
                     hi *= 1.25;
+                    if hi > max && max < max_setting {
+                        return Err(self.err(format!(
+                            "no feasible propulsion within the {max:.2} s the scenario has left ({MAX_SIMULATED_TIME} s of simulated time, {MAX_INTEGRATION_STEPS:e} integration steps; requested {req:.2} s): {e}"
+                        )));
+                    }
                     if hi > max {
                         return Err(self.err(format!(
                             "no feasible propulsion up to max_propulsion_duration = {max} s (requested {req:.2} s): {e}"
@@ -1020,6 +1077,7 @@ impl<'a> Planner<'a> {
                 (hi, build(self, hi, target)?)
             }
         };
+        self.integrate_for(t)?;
         self.push(Motion::Propel(p), t)?;
         Ok((t, req))
     }
