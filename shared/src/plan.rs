@@ -502,7 +502,10 @@ impl<'a> Planner<'a> {
 
     /// Counts `duration` seconds of integrated motion against the budget.
     fn integrate_for(&mut self, duration: f64) -> Result<(), PlanError> {
-        if duration > self.integration_left() * (1.0 + 1e-12) {
+        if duration
+            > self.integration_left()
+                + 1e-9 * MAX_INTEGRATION_STEPS * self.settings.integration_step
+        {
             return Err(self.err(format!(
                 "the self motions and propulsions would pass {MAX_INTEGRATION_STEPS:e} integration steps of {} s ({:.2} s), the most a scenario may take",
                 self.settings.integration_step,

@@ -5,21 +5,23 @@
 //! for well under two hours, workpieces that a gripper picks. **What the machine can
 //! take**: `float plan` must plan any valid scenario in well under a minute, in bounded
 //! memory, and write a record a disk takes. The planner's work and memory are
-//! (measured on the 2-core VM, dev profile; release is 3-10 times faster):
+//! (measured on the 2-core VM in the dev profile; release is about 8 times faster: one
+//! self-motion step is 0.36 us there):
 //!
 //! - per integration step of self motion: 3 momentum solves (~3 us) and one `f64` kept
 //!   in the plan (the base angle); per integration step of a propulsion: one nozzle
-//!   allocation (0.1 us), about ten times over when a propulsion is stretched (the
-//!   growth and bisection search). Both are bounded by [`MAX_INTEGRATION_STEPS`].
+//!   allocation, about ten times over when a propulsion is stretched (the growth and
+//!   bisection search). Both are bounded by [`MAX_INTEGRATION_STEPS`].
 //! - per 0.1 s of simulated time (the granite check): one state of the world, linear in
-//!   the workpieces plus the square of the length of a chain of joined parts (at most
+//!   the workpieces plus the square of the longest chain of joined parts (at most
 //!   [`MAX_WORKPIECES`]): ~16 us for 256 loose parts. Bounded by [`MAX_SIMULATED_TIME`].
 //! - per step: a few segments (each a copy of the world: ~40 bytes per workpiece) and
 //!   impulses (two lists of every body: ~56 bytes per body); bounded by [`MAX_STEPS`].
 //!
-//! At every bound at once that is at most about 1e8 allocations, 1e7 self-motion steps
-//! (80 MB of base angles), 72 000 world states and 2000 steps of a few tens of kB: some
-//! tens of seconds in the dev profile, a few in release, under 200 MB.
+//! The costliest plans within the bounds (`shared/tests/bounds.rs`, ignored by default)
+//! take 35 s (1e7 self-motion steps at 0.1 ms, 64 parts, 7200 s simulated) and 13 s (a
+//! propulsion of weak nozzles stretched to 626 s at 0.1 ms) in the dev profile, with a
+//! peak of 80 MB (the base angles).
 
 /// Largest scenario file (bytes): 4 MiB. The largest scenario within every count bound
 /// (64 workpieces of 64 vertices and 16 features, 2 x 256 slots, 2000 steps) is under

@@ -436,7 +436,7 @@ impl Scenario {
     /// output step `dt` (s, e.g. `float plan --dt`), stays within
     /// [`limits::MAX_RECORD_BYTES`]: the message says how large it would be.
     pub fn check_record(&self, t_end: f64, dt: f64) -> Result<(), String> {
-        if !dt.is_finite() || dt < limits::OUTPUT_STEP[0] || dt > limits::OUTPUT_STEP[1] {
+        if !(limits::OUTPUT_STEP[0]..=limits::OUTPUT_STEP[1]).contains(&dt) {
             return Err(format!(
                 "the output step must be within [{}, {}] s (got {})",
                 text::num(limits::OUTPUT_STEP[0]),

@@ -95,9 +95,15 @@ fn resting_parts(
         let t = tables[tid.index()];
         // (workpiece, slot, outline in the table frame, its box)
         let mut parts: Vec<(usize, usize, Vec<DVec2>, polygon::Aabb)> = Vec::new();
+        let mut claimed = std::collections::HashSet::new();
         for (w, at) in initial.iter().enumerate().take(MAX_WORKPIECES) {
             let Some((tt, k)) = *at else { continue };
             if tt != tid || !index.workpiece_ok.get(w).copied().unwrap_or(false) {
+                continue;
+            }
+            // A duplicate name or a slot already taken is reported already.
+            let name = raw.workpieces[w].name.as_str();
+            if index.workpieces.get(name) != Some(&w) || !claimed.insert(k) {
                 continue;
             }
             let pose = &t.slots[k].pose;

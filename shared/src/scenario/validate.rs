@@ -57,12 +57,9 @@ pub(super) fn sig(v: f64) -> String {
 
 /// An angle in radians shown in degrees, as written.
 pub(super) fn deg(v: f64) -> String {
+    // Twelve significant digits undo the round trip through radians.
     let d = v.to_degrees();
-    num(if d.abs() < 1e12 {
-        (d * 1e9).round() / 1e9
-    } else {
-        d
-    })
+    num(format!("{d:.11e}").parse().unwrap_or(d))
 }
 
 /// `v` within `[lo, hi]` (or `(lo, hi]` when `open_lo`), `unit` and `why` in the message.
@@ -344,7 +341,7 @@ fn arm(a: &ArmModel, an: &str, out: &mut Problems) {
         let com_ok = point(l.com, &format!("{p}.com"), out);
         // The link drawn as a rectangle along its length (link 3 out to the gripper), as
         // in the record's shapes.
-        let len = if i == 2 && a.gripper.p.x.is_finite() {
+        let len = if i == 2 && a.gripper.p.x.abs() <= MAX_COORD {
             a.gripper.p.x.max(l.length)
         } else {
             l.length
@@ -1000,7 +997,8 @@ pub(super) fn steps(raw: &ScenarioFile, index: &Index, out: &mut Problems) {
 
 /// The scenario's simulated time, integration steps and record against their bounds.
 fn budgets(raw: &ScenarioFile, total: f64, integrated: f64, out: &mut Problems) {
-    if total > MAX_SIMULATED_TIME {
+    // A relative 1e-9 lets sums of decimal durations meet a bound exactly.
+    if total > MAX_SIMULATED_TIME * (1.0 + 1e-9) {
         out.push(format!(
             "step: the steps last {} s, more than the {} s of simulated time a scenario may take (an air-bearing unit's gas lasts less)",
             sig(total),
@@ -1008,7 +1006,10 @@ fn budgets(raw: &ScenarioFile, total: f64, integrated: f64, out: &mut Problems) 
         ));
     }
     let h = raw.settings.integration_step;
-    if h.is_finite() && h >= INTEGRATION_STEP[0] && integrated / h > MAX_INTEGRATION_STEPS {
+    if h.is_finite()
+        && h >= INTEGRATION_STEP[0]
+        && integrated / h > MAX_INTEGRATION_STEPS * (1.0 + 1e-9)
+    {
         out.push(format!(
             "settings.integration_step: the self motions and propulsions last {} s, {} steps of {} s, more than the {} integration steps a scenario may take; raise integration_step or shorten the steps",
             sig(integrated),
@@ -1018,7 +1019,7 @@ fn budgets(raw: &ScenarioFile, total: f64, integrated: f64, out: &mut Problems) 
         ));
     }
     let dt = raw.settings.output_step;
-    if dt.is_finite() && dt >= OUTPUT_STEP[0] && total <= MAX_SIMULATED_TIME {
+    if dt.is_finite() && dt >= OUTPUT_STEP[0] && total <= MAX_SIMULATED_TIME * (1.0 + 1e-9) {
         if let Err(e) = check_record(raw.workpieces.len(), raw.steps.len(), total, dt) {
             out.push(format!("settings.output_step: {e}"));
         }
