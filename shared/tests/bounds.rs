@@ -183,7 +183,7 @@ fn numbers_at_their_bounds_are_accepted() {
         (
             "output_step = 0.02",
             // The record at its bound: 95 s at this step is just under 2 GB.
-            "output_step = 0.000105".into(),
+            "output_step = 0.000168".into(),
         ),
         (
             "max = [3.6, 2.4]",
@@ -347,4 +347,33 @@ fn the_costliest_valid_plans_take_bounded_time() {
         r.as_ref().map(|p| p.t_end).map_err(|e| e.to_string()),
         t.elapsed().as_secs_f64()
     );
+}
+
+#[test]
+fn the_record_estimate_is_not_below_the_record() {
+    for (file, text) in [
+        ("default", DEFAULT_SCENARIO.to_string()),
+        ("every count at its bound", every_count_at_its_bound()),
+    ] {
+        let s = accepted(&text);
+        let p = plans(&s);
+        let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR"))
+            .join("record-estimate")
+            .join(file.replace(' ', "-"));
+        std::fs::create_dir_all(&dir).unwrap();
+        let dt = s.settings.output_step;
+        float_shared::output::write_all(&p, &dir, dt).unwrap();
+        let written: u64 = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().metadata().unwrap().len())
+            .sum();
+        let estimate = float_shared::scenario::record_bytes(
+            s.model.workpieces.len(),
+            s.steps.len(),
+            p.t_end,
+            dt,
+        );
+        println!("{file}: record {written} bytes, estimated {estimate:.0}");
+        assert!(written as f64 <= estimate, "{file}: {written} > {estimate}");
+    }
 }

@@ -360,12 +360,12 @@ fn too_many_integration_steps() {
 fn a_record_larger_than_a_disk_takes() {
     expect_refused(
         &edit("output_step = 0.02", "output_step = 0.0001"),
-        &["x.toml: settings.output_step: a record of 95.0 s at 0.0001 s for 17 bodies would take about 2.1 GB, more than the 2.0 GB a record may; raise the output step"],
+        &["x.toml: settings.output_step: a record of 95.0 s at 0.0001 s for 17 bodies would take about 3.3 GB, more than the 2.0 GB a record may; raise the output step"],
     );
     // What `float plan --dt` can check after planning.
     let s = accepted(float_shared::scenario::DEFAULT_SCENARIO);
     assert!(s.check_record(95.0, 0.001).is_ok());
-    assert!(s.check_record(95.0, 0.0001).unwrap_err().contains("2.1 GB"));
+    assert!(s.check_record(95.0, 0.0001).unwrap_err().contains("3.3 GB"));
     assert!(s.check_record(95.0, 0.0).is_err());
 }
 

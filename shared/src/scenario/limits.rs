@@ -93,8 +93,9 @@ pub const OUTPUT_STEP: [f64; 2] = [1e-4, 10.0];
 /// row of about [`RECORD_ROW_BYTES`] per body, system and thrust file per output instant.
 pub const MAX_RECORD_BYTES: f64 = 2e9;
 
-/// Estimated size of one CSV row of the record (bytes): ten numbers of up to 18 digits.
-pub const RECORD_ROW_BYTES: f64 = 100.0;
+/// Estimated size of one CSV row of the record (bytes): ten numbers of up to 18 digits;
+/// the default scenario's record has 123 bytes a row (checked in `shared/tests/bounds.rs`).
+pub const RECORD_ROW_BYTES: f64 = 160.0;
 
 /// Mass of an air-bearing unit, the robot base or a bare table (kg): from 1 kg (three
 /// pads and a frame) to a tonne (the load a lab granite's pads carry).
