@@ -16,7 +16,7 @@
 //!   joints within their limits.
 //!
 //! All of it is linear (or `n log n`) in the size of the file. Echoed text is cut to
-//! [`limits::MAX_ECHO`] characters ([`text`]) and at most [`limits::MAX_PROBLEMS`]
+//! [`limits::MAX_ECHO`] characters (`text`) and at most [`limits::MAX_PROBLEMS`]
 //! problems are listed.
 
 use std::collections::BTreeMap;
@@ -58,16 +58,20 @@ pub enum OnInfeasible {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Settings {
-    /// Integration step of self motion (s). Default 0.001.
+    /// Integration step of self motion (s), within [`limits::INTEGRATION_STEP`]. Default
+    /// 0.001.
     #[serde(default = "default_h")]
     pub integration_step: f64,
-    /// Default output step of `float plan` (s), overridden by `--dt`. Default 0.02.
+    /// Default output step of `float plan` (s), overridden by `--dt`, within
+    /// [`limits::OUTPUT_STEP`] and small enough a record for [`limits::MAX_RECORD_BYTES`].
+    /// Default 0.02.
     #[serde(default = "default_dt")]
     pub output_step: f64,
     /// Stretch or refuse an infeasible propulsion. Default `stretch`.
     #[serde(default)]
     pub on_infeasible_thrust: OnInfeasible,
-    /// Longest duration a stretched propulsion may take (s). Default 600.
+    /// Longest duration a stretched propulsion may take (s), at most
+    /// [`limits::MAX_STEP_DURATION`]. Default 600.
     #[serde(default = "default_max_duration")]
     pub max_propulsion_duration: f64,
     /// Position tolerance for a plain `D` step: the moving point must be this close to the
@@ -226,7 +230,7 @@ pub enum Step {
         arm: ArmId,
         /// Requested propulsion duration (s).
         duration: f64,
-        /// Time between docking and pickup (s), default 1.
+        /// Time between docking and pickup (s), default 1, at most [`limits::MAX_DWELL`].
         #[serde(default = "one")]
         dwell: f64,
         /// Strategy: rates of MS wanted after the pickup `[vx, vy, omega_deg_per_s]`.
@@ -241,7 +245,7 @@ pub enum Step {
         slot: String,
         /// Requested propulsion duration (s).
         duration: f64,
-        /// Time between docking and release (s), default 1.
+        /// Time between docking and release (s), default 1, at most [`limits::MAX_DWELL`].
         #[serde(default = "one")]
         dwell: f64,
         /// Strategy: rates of AS wanted after the release `[vx, vy, omega_deg_per_s]`.

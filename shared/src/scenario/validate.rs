@@ -211,7 +211,10 @@ pub(super) fn name(s: &str, path: &str, out: &mut Problems) -> bool {
 
 /// A list's length within `[min, max]`; `what` names its items.
 fn count(n: usize, min: usize, max: usize, what: &str, path: &str, out: &mut Problems) -> bool {
-    if n < min {
+    if n == 0 && min == 1 {
+        out.push(format!("{path}: none given; at least one is needed"));
+        false
+    } else if n < min {
         out.push(format!("{path}: at least {min} {what} needed (got {n})"));
         false
     } else if n > max {
