@@ -362,7 +362,7 @@ fn the_record_estimate_is_not_below_the_record() {
             .join(file.replace(' ', "-"));
         std::fs::create_dir_all(&dir).unwrap();
         let dt = s.settings.output_step;
-        float_shared::output::write_all(&p, &dir, dt).unwrap();
+        float_shared::records::plan::write_plan(&p, &dir, dt).unwrap();
         let written: u64 = std::fs::read_dir(&dir)
             .unwrap()
             .map(|e| e.unwrap().metadata().unwrap().len())

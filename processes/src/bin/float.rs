@@ -296,6 +296,9 @@ fn cmd_plan(
         ))
     })?;
     let t_plan = t0.elapsed();
+    // The record's size at this output step (`--dt` may be finer than the scenario's).
+    sc.check_record(plan.t_end, dt)
+        .map_err(|e| bad_input(format!("--dt: {e}")))?;
     for n in &plan.nodes {
         print_nodes(n);
     }
