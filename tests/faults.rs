@@ -856,7 +856,7 @@ fn sigstop_of_the_actuator_for_longer_than_its_deadline() {
 fn realtime_kill_case(name: &str) -> String {
     let mut killed_ns = 0;
     let (rig, dir, _) = realtime_fault(&format!("rtkill-{name}"), 6, "9", name, |pid| {
-        killed_ns = float_shared::ipc::now_ns();
+        killed_ns = float_shared::rig::sys::now_ns();
         signal(pid, "KILL");
     });
     let out = std::fs::read_to_string(rig.dir.join("run.out")).unwrap_or_default();

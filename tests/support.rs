@@ -5,6 +5,8 @@
 //! integration test, so cargo builds them before any test runs) into the same target
 //! folder as the test executables.
 
+#![warn(missing_docs)]
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output};

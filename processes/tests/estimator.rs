@@ -26,7 +26,7 @@ use float_shared::psd::Calibration;
 use float_shared::rig::RigConfig;
 use float_shared::scenario::Scenario;
 use float_shared::wire::{
-    event_kind, Bulbs, EncoderFrame, Estimate, PsdFrame, Stamp, SupervisorStatus, ValveCommand,
+    Bulbs, EncoderFrame, Estimate, EventKind, PsdFrame, Stamp, SupervisorStatus, ValveCommand,
     MAX_BULBS, NOZZLES,
 };
 use float_shared::world::{Holder, World};
@@ -196,7 +196,7 @@ fn build() -> Truth {
                 docks.push(t);
                 status(
                     seq,
-                    event_kind::DOCK,
+                    EventKind::Dock.into(),
                     d.part,
                     d.arm.index(),
                     d.table.index(),
@@ -208,7 +208,7 @@ fn build() -> Truth {
                 let d = before.dock.unwrap();
                 status(
                     seq,
-                    event_kind::PICKUP,
+                    EventKind::Pickup.into(),
                     d.part,
                     d.arm.index(),
                     d.table.index(),
@@ -220,7 +220,7 @@ fn build() -> Truth {
                 let d = before.dock.unwrap();
                 status(
                     seq,
-                    event_kind::RELEASE,
+                    EventKind::Release.into(),
                     d.part,
                     d.arm.index(),
                     d.table.index(),
@@ -241,7 +241,7 @@ fn build() -> Truth {
                 let Holder::Gripper { arm, .. } = before.holders[x] else {
                     panic!("the joined part was held")
                 };
-                status(seq, event_kind::JOIN, x, arm.index(), 0, to, tick)
+                status(seq, EventKind::Join.into(), x, arm.index(), 0, to, tick)
             }
             k => panic!("unknown impulse {k}"),
         };
@@ -346,9 +346,9 @@ fn run(
         if feed.latch {
             for (tick, st) in &tr.events {
                 if *tick == k {
-                    match st.event_kind {
-                        event_kind::DOCK => latched |= 1 << st.event_arm,
-                        event_kind::PICKUP | event_kind::RELEASE => latched = 0,
+                    match st.event() {
+                        Ok(EventKind::Dock) => latched |= 1 << st.event_arm,
+                        Ok(EventKind::Pickup | EventKind::Release) => latched = 0,
                         _ => {}
                     }
                 }
@@ -665,7 +665,7 @@ fn late_announcements_still_give_a_good_estimate() {
     let unannounced = |k: usize| {
         tr.events
             .iter()
-            .any(|(tick, st)| st.event_kind != event_kind::DOCK && k >= *tick && k < tick + delay)
+            .any(|(tick, st)| st.event() != Ok(EventKind::Dock) && k >= *tick && k < tick + delay)
     };
     let (rms, mx, n) = stats(tr, &r, |k, t| settled(tr, t) && !unannounced(k));
     print_table("events announced 2 ticks late, settled", &rms, &mx, n);
@@ -706,7 +706,7 @@ fn a_latch_seen_in_the_encoder_frame_docks_before_the_announcement() {
     let unannounced = |k: usize| {
         tr.events
             .iter()
-            .any(|(tick, st)| st.event_kind != event_kind::DOCK && k >= *tick && k < tick + delay)
+            .any(|(tick, st)| st.event() != Ok(EventKind::Dock) && k >= *tick && k < tick + delay)
     };
     let keep = |k: usize, t: f64| settled(tr, t) && !unannounced(k);
     let (rms, mx, n) = stats(tr, &r, keep);

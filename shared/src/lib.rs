@@ -25,13 +25,3 @@ pub mod scenario;
 pub mod tomlpath;
 pub mod wire;
 pub mod world;
-
-/// The transport, system calls and timing records under their former name, while the
-/// last callers move to [`rig`].
-#[doc(hidden)]
-pub mod ipc {
-    pub use crate::rig::config::WaitMode;
-    pub use crate::rig::sys::*;
-    pub use crate::rig::timing::*;
-    pub use crate::rig::transport::*;
-}

@@ -431,19 +431,21 @@ pub struct SupervisorCommand {
     pub _pad: [u8; 2],
 }
 
-/// Kinds of events the supervisor announces.
-pub mod event_kind {
-    /// No event yet.
-    pub const NONE: u8 = 0;
-    /// Docking: RS and a table now move as one.
-    pub const DOCK: u8 = 1;
-    /// Pickup: a workpiece moved from a table to a gripper.
-    pub const PICKUP: u8 = 2;
-    /// Release: a workpiece (and what is joined to it) moved to a table slot.
-    pub const RELEASE: u8 = 3;
-    /// Join: a workpiece joined another; its gripper let go.
-    pub const JOIN: u8 = 4;
-}
+wire_code!(
+    /// [`SupervisorStatus::event_kind`]: the kind of an announced event.
+    EventKind, "event kind" {
+        /// No event yet.
+        None = 0,
+        /// Docking: RS and a table now move as one.
+        Dock = 1,
+        /// Pickup: a workpiece moved from a table to a gripper.
+        Pickup = 2,
+        /// Release: a workpiece (and what is joined to it) moved to a table slot.
+        Release = 3,
+        /// Join: a workpiece joined another; its gripper let go.
+        Join = 4,
+    }
+);
 
 /// The supervisor's state on [`services::SUPERVISOR`].
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend)]
@@ -460,7 +462,7 @@ pub struct SupervisorStatus {
     pub progress: f64,
     /// Sequence number of the last announced event (0 = none).
     pub event_seq: u32,
-    /// Kind of the last event ([`event_kind`]).
+    /// Kind of the last event ([`EventKind`]).
     pub event_kind: u8,
     /// Workpiece index of the last event.
     pub event_part: u8,
@@ -508,6 +510,11 @@ impl SupervisorStatus {
     /// The supervisor's state ([`SupervisorStatus::state`]).
     pub fn run_state(&self) -> Result<RunState, UnknownCode> {
         RunState::try_from(self.state)
+    }
+
+    /// The kind of the last announced event ([`SupervisorStatus::event_kind`]).
+    pub fn event(&self) -> Result<EventKind, UnknownCode> {
+        EventKind::try_from(self.event_kind)
     }
 
     /// The primitive of the current step ([`SupervisorStatus::primitive`]).
@@ -570,15 +577,17 @@ impl Default for Health {
 /// Most workpieces a [`Membership`] carries.
 pub const MAX_PARTS: usize = MAX_BODIES - 9;
 
-/// Holder kinds of a [`Membership`].
-pub mod holder_kind {
-    /// In a slot of a table (`index` = table, `slot` = slot).
-    pub const SLOT: u8 = 0;
-    /// In a gripper (`index` = arm).
-    pub const GRIPPER: u8 = 1;
-    /// Joined to another workpiece (`index` = that workpiece).
-    pub const JOINED: u8 = 2;
-}
+wire_code!(
+    /// [`Membership::kind`]: what holds a workpiece.
+    HolderKind, "holder kind" {
+        /// In a slot of a table (`index` = table, `slot` = slot).
+        Slot = 0,
+        /// In a gripper (`index` = arm).
+        Gripper = 1,
+        /// Joined to another workpiece (`index` = that workpiece).
+        Joined = 2,
+    }
+);
 
 /// The supervisor's membership on [`services::MEMBERSHIP`]: where each workpiece is and
 /// the docking in force, as the announced events left them. Published every tick after
@@ -603,9 +612,9 @@ pub struct Membership {
     pub dock_part: u8,
     /// The slot of a release docking, 255 for a pickup docking.
     pub dock_slot: u8,
-    /// Per workpiece: [`holder_kind`].
+    /// Per workpiece: [`HolderKind`].
     pub kind: [u8; MAX_PARTS],
-    /// Per workpiece: table, arm or workpiece index (see [`holder_kind`]).
+    /// Per workpiece: table, arm or workpiece index (see [`HolderKind`]).
     pub index: [u8; MAX_PARTS],
     /// Per workpiece: slot index (kind `SLOT`).
     pub slot: [u8; MAX_PARTS],
@@ -631,11 +640,11 @@ impl Membership {
         };
         for (i, h) in holders.iter().enumerate() {
             let (kind, index, slot, rel) = match *h {
-                Holder::Slot { table, slot, rel } => (holder_kind::SLOT, table.index(), slot, rel),
-                Holder::Gripper { arm, rel } => (holder_kind::GRIPPER, arm.index(), 0, rel),
-                Holder::Joined { to, rel } => (holder_kind::JOINED, to, 0, rel),
+                Holder::Slot { table, slot, rel } => (HolderKind::Slot, table.index(), slot, rel),
+                Holder::Gripper { arm, rel } => (HolderKind::Gripper, arm.index(), 0, rel),
+                Holder::Joined { to, rel } => (HolderKind::Joined, to, 0, rel),
             };
-            m.kind[i] = kind;
+            m.kind[i] = kind.into();
             m.index[i] = index as u8;
             m.slot[i] = slot.min(255) as u8;
             m.rel[i] = [rel.p.x, rel.p.y, rel.theta];
@@ -654,6 +663,14 @@ impl Membership {
     /// cycle of joined parts.
     #[allow(clippy::type_complexity)]
     pub fn to_world(
+        &self,
+        model: &crate::model::Model,
+    ) -> Result<(Vec<crate::world::Holder>, Option<crate::world::Dock>), MembershipError> {
+        self.checked_world(model).map_err(MembershipError)
+    }
+
+    #[allow(clippy::type_complexity)]
+    fn checked_world(
         &self,
         model: &crate::model::Model,
     ) -> Result<(Vec<crate::world::Holder>, Option<crate::world::Dock>), String> {
@@ -684,8 +701,8 @@ impl Membership {
                 return Err(format!("workpiece {i}: pose not finite"));
             }
             let rel = Pose::new(x, y, th);
-            holders.push(match self.kind[i] {
-                holder_kind::SLOT => {
+            holders.push(match HolderKind::try_from(self.kind[i]) {
+                Ok(HolderKind::Slot) => {
                     let t = table(self.index[i])?;
                     let slot = self.slot[i] as usize;
                     if slot >= model.table(t).slots.len() {
@@ -697,18 +714,18 @@ impl Membership {
                         rel,
                     }
                 }
-                holder_kind::GRIPPER => Holder::Gripper {
+                Ok(HolderKind::Gripper) => Holder::Gripper {
                     arm: arm(self.index[i])?,
                     rel,
                 },
-                holder_kind::JOINED => {
+                Ok(HolderKind::Joined) => {
                     let to = self.index[i] as usize;
                     if to >= n || to == i {
                         return Err(format!("workpiece {i}: joined to {to}"));
                     }
                     Holder::Joined { to, rel }
                 }
-                k => return Err(format!("workpiece {i}: holder kind {k}")),
+                Err(e) => return Err(format!("workpiece {i}: {e}")),
             });
         }
         for i in 0..n {
@@ -748,6 +765,12 @@ impl Membership {
         Ok((holders, dock))
     }
 }
+
+/// A membership that does not fit the model (an index out of range, a pose not finite, a
+/// cycle of joined parts).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct MembershipError(pub String);
 
 /// One body of the ground truth: `[mass, inertia, x, y, theta, vx, vy, omega]`.
 pub type TruthBody = [f64; 8];
@@ -851,12 +874,12 @@ mod tests {
         let bad = |f: &dyn Fn(&mut Membership)| {
             let mut b = w;
             f(&mut b);
-            b.to_world(m).unwrap_err()
+            b.to_world(m).unwrap_err().0
         };
         assert!(bad(&|b| b.kind[2] = 7).contains("holder kind"));
         assert!(bad(&|b| b.index[1] = 1).contains("joined to 1"));
         assert!(bad(&|b| {
-            b.kind[0] = holder_kind::JOINED;
+            b.kind[0] = HolderKind::Joined.into();
             b.index[0] = 1;
         })
         .contains("cycle"));

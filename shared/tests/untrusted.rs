@@ -81,7 +81,7 @@ proptest! {
         let p = dir.join("edited.toml");
         std::fs::write(&p, &s).unwrap();
         if let Err(e) = RigConfig::from_file(&p) {
-            prop_assert!(e.contains("edited.toml"), "{}", e);
+            prop_assert!(e.to_string().contains("edited.toml"), "{}", e);
         }
     }
 

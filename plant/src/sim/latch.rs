@@ -8,7 +8,7 @@
 use float_shared::geom::{cross, wrap_angle, Pose, Twist};
 use float_shared::kinematics::{body_frames, link_frames, NB, NJ};
 use float_shared::model::{ArmId, Model, TableId};
-use float_shared::wire::{event_kind, TruthBody, MAX_BODIES};
+use float_shared::wire::{EventKind, TruthBody, MAX_BODIES};
 use float_shared::world::{Holder, Owner};
 use glam::DVec2;
 use nalgebra::Cholesky;
@@ -139,13 +139,13 @@ pub struct EventBodies {
 }
 
 impl PlantEvent {
-    /// The wire code of the event ([`event_kind`]); `None` for unlatch and faults.
+    /// The wire code of the event ([`EventKind`]); `None` for unlatch and faults.
     pub fn code(&self) -> Option<u8> {
         match self.kind {
-            PlantEventKind::Capture { .. } => Some(event_kind::DOCK),
-            PlantEventKind::Pickup { .. } => Some(event_kind::PICKUP),
-            PlantEventKind::Release { .. } => Some(event_kind::RELEASE),
-            PlantEventKind::Join { .. } => Some(event_kind::JOIN),
+            PlantEventKind::Capture { .. } => Some(EventKind::Dock.into()),
+            PlantEventKind::Pickup { .. } => Some(EventKind::Pickup.into()),
+            PlantEventKind::Release { .. } => Some(EventKind::Release.into()),
+            PlantEventKind::Join { .. } => Some(EventKind::Join.into()),
             PlantEventKind::Unlatch { .. } | PlantEventKind::GripperFault { .. } => None,
         }
     }

@@ -353,7 +353,7 @@ fn cmd_up(
     if let Some(o) = &out {
         folder::check(o, Kind::Run).map_err(folder_failure)?;
     }
-    float_shared::ipc::install_termination_handler();
+    float_shared::rig::sys::install_termination_handler();
     let opts = float_processes::tools::up::UpOptions {
         out,
         max_wall: max_wall.map(std::time::Duration::from_secs_f64),
@@ -443,7 +443,7 @@ fn cmd_bench(
     opts.skip_lockstep = skip_lockstep;
     opts.fifo = fifo;
     let prepared = bench::prepare(&opts).map_err(bad_input)?;
-    float_shared::ipc::install_termination_handler();
+    float_shared::rig::sys::install_termination_handler();
     bench::run(&prepared).map_err(|e| runtime(format!("{e:#}")))?;
     Ok(())
 }

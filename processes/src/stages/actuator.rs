@@ -331,6 +331,11 @@ pub struct Counters {
     pub clock_resets: u64,
 }
 
+/// Actuator parameters that cannot work (the message names the parameter).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct ParamError(pub String);
+
 /// The actuator: validation, watchdog and valve modulation.
 #[derive(Debug, Clone)]
 pub struct Actuator {
@@ -406,7 +411,7 @@ impl Actuator {
         cfg: &ActuatorConfig,
         period_ns: u64,
         model: &float_shared::model::Model,
-    ) -> Result<Self, String> {
+    ) -> Result<Self, ParamError> {
         let r = &model.robot;
         let mut max_thrust = [0.0; NOZZLES];
         for (i, t) in r.thrusters().iter().enumerate() {
@@ -428,34 +433,36 @@ impl Actuator {
         period_ns: u64,
         max_thrust: [f64; NOZZLES],
         joint_limits: [[f64; 2]; JOINTS],
-    ) -> Result<Self, String> {
+    ) -> Result<Self, ParamError> {
         if period_ns == 0 || period_ns > u32::MAX as u64 {
-            return Err(format!(
+            return Err(ParamError(format!(
                 "period_ns: must be within 1..={} (got {period_ns})",
                 u32::MAX
-            ));
+            )));
         }
         let min_on = (cfg.min_on_ms * 1e6).round();
         if !min_on.is_finite() || min_on < 0.0 || min_on >= period_ns as f64 {
-            return Err(format!(
+            return Err(ParamError(format!(
                 "min_on_ms: must be finite, >= 0 and shorter than the period of {} ms (got {})",
                 period_ns as f64 * 1e-6,
                 cfg.min_on_ms
-            ));
+            )));
         }
         if cfg.watchdog_periods == 0 {
-            return Err("watchdog_periods: must be >= 1".into());
+            return Err(ParamError("watchdog_periods: must be >= 1".into()));
         }
         for (i, m) in max_thrust.iter().enumerate() {
             if !m.is_finite() || *m <= 0.0 {
-                return Err(format!("max_thrust[{i}]: must be finite and > 0 (got {m})"));
+                return Err(ParamError(format!(
+                    "max_thrust[{i}]: must be finite and > 0 (got {m})"
+                )));
             }
         }
         for (i, [lo, hi]) in joint_limits.iter().enumerate() {
             if !lo.is_finite() || !hi.is_finite() || lo > hi {
-                return Err(format!(
+                return Err(ParamError(format!(
                     "joint_limits[{i}]: must be finite with min <= max (got [{lo}, {hi}])"
-                ));
+                )));
             }
         }
         let q0 = joint_limits.map(|[lo, hi]| 0.0f64.clamp(lo, hi));

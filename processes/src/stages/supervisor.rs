@@ -19,7 +19,7 @@ use float_shared::plan::{self, Motion, Plan, Propulsion, Segment};
 use float_shared::rig::SupervisorConfig;
 use float_shared::scenario::{Scenario, Step};
 use float_shared::wire::{
-    event_kind, set_msg, valid, EncoderFrame, Estimate, Membership, Primitive, RunState,
+    set_msg, valid, EncoderFrame, Estimate, EventKind, Membership, Primitive, RunState,
     SupervisorCommand, SupervisorStatus,
 };
 use float_shared::world::{Dock, Owner, World};
@@ -316,10 +316,18 @@ impl Supervisor {
         });
     }
 
-    fn announce(&mut self, tick: u64, kind: u8, part: usize, arm: ArmId, table: u8, slot: u8) {
+    fn announce(
+        &mut self,
+        tick: u64,
+        kind: EventKind,
+        part: usize,
+        arm: ArmId,
+        table: u8,
+        slot: u8,
+    ) {
         let s = &mut self.status;
         s.event_seq += 1;
-        s.event_kind = kind;
+        s.event_kind = kind.into();
         s.event_part = part as u8;
         s.event_arm = arm.index() as u8;
         s.event_table = table;
@@ -627,7 +635,7 @@ impl Supervisor {
                     if let Some(p) = &self.plan {
                         self.members.holders = p.end.holders.clone();
                     }
-                    self.announce(tick, event_kind::JOIN, part, arm, 0, to as u8);
+                    self.announce(tick, EventKind::Join, part, arm, 0, to as u8);
                     self.note(
                         t,
                         est,
@@ -656,7 +664,7 @@ impl Supervisor {
                     });
                     self.announce(
                         tick,
-                        event_kind::DOCK,
+                        EventKind::Dock,
                         dock.part,
                         dock.arm,
                         dock.table.index() as u8,
@@ -704,9 +712,9 @@ impl Supervisor {
                     self.members.holders = dock.after.holders.clone();
                     self.members.dock = None;
                     let (kind, what) = if dock.slot.is_none() {
-                        (event_kind::PICKUP, "pickup")
+                        (EventKind::Pickup, "pickup")
                     } else {
-                        (event_kind::RELEASE, "release")
+                        (EventKind::Release, "release")
                     };
                     self.announce(
                         tick,

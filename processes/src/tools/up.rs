@@ -22,7 +22,7 @@ use float_shared::records::folder;
 use float_shared::rig::sys::{self, Signal};
 use float_shared::rig::transport::{self, RigNode, Sub};
 use float_shared::rig::{Boundary, Policy, RigConfig};
-use float_shared::scenario::Scenario;
+use float_shared::scenario::{Scenario, Step};
 use float_shared::wire::{
     self, topics, Health, HealthState, Primitive, RunState, SupervisorStatus,
 };
@@ -132,27 +132,71 @@ fn stop(p: &mut Proc, grace: Duration) -> String {
         + " (after SIGKILL)"
 }
 
-/// Checks a rig config and everything it names, without starting anything.
-pub fn check(rig_path: &Path) -> Result<(RigConfig, Scenario), String> {
+/// Why a rig cannot run: each names the file and the field or step.
+#[derive(Debug, thiserror::Error)]
+pub enum CheckError {
+    /// The rig file.
+    #[error(transparent)]
+    Config(#[from] float_shared::rig::ConfigError),
+    /// The scenario file.
+    #[error(transparent)]
+    Scenario(#[from] float_shared::scenario::ScenarioError),
+    /// Another file the rig names, or what the closed loop cannot execute.
+    #[error("{file}: {msg}")]
+    Other {
+        /// The file.
+        file: String,
+        /// The field or step, and what is wrong.
+        msg: String,
+    },
+}
+
+/// Checks a rig config and everything it names, without starting anything: the rig and
+/// scenario files, the calibration or replay log, and the scenario's whole plan (as
+/// `float plan` runs it), so what cannot run is refused before any process starts.
+pub fn check(rig_path: &Path) -> Result<(RigConfig, Scenario), CheckError> {
+    let file = rig_path.display().to_string();
+    let other = |msg: String| CheckError::Other {
+        file: file.clone(),
+        msg,
+    };
     let rig = RigConfig::from_file(rig_path)?;
-    let sc = Scenario::from_file(&rig.resolve(&rig.scenario)).map_err(|e| e.to_string())?;
+    let sc_path = rig.resolve(&rig.scenario);
+    let sc = Scenario::from_file(&sc_path)?;
     let cal = rig.resolve(&rig.psd.calibration);
     if matches!(rig.boundary, Boundary::Plant) {
-        crate::tools::calibrate::read(&cal)
-            .map_err(|e| format!("{}: psd.calibration: {e}", rig_path.display()))?;
+        crate::tools::calibrate::read(&cal).map_err(|e| other(format!("psd.calibration: {e}")))?;
     }
     if let Boundary::Replay { log } = &rig.boundary {
         let p = rig.resolve(log);
         float_shared::boundary::read(&p)
-            .map_err(|e| format!("{}: boundary.log: {}: {e}", rig_path.display(), p.display()))?;
+            .map_err(|e| other(format!("boundary.log: {}: {e}", p.display())))?;
     }
-    if sc.model.workpieces.len() > wire::MAX_BODIES - 9 {
-        return Err(format!(
-            "{}: the wire format carries at most {} workpieces",
-            rig_path.display(),
-            wire::MAX_BODIES - 9
-        ));
+    if sc.model.workpieces.len() > wire::MAX_PARTS {
+        return Err(other(format!(
+            "the wire format carries at most {} workpieces",
+            wire::MAX_PARTS
+        )));
     }
+    let sc_file = sc_path.display().to_string();
+    for (i, st) in sc.steps.iter().enumerate() {
+        if matches!(st, Step::D { .. } | Step::K {} | Step::R {}) {
+            return Err(CheckError::Other {
+                file: sc_file,
+                msg: format!(
+                    "step {i} ({}): the supervisor runs S, P, PDK, PDR and wait steps closed \
+                     loop; a plain D, K or R step is planner-only (use PDK or PDR)",
+                    st.name()
+                ),
+            });
+        }
+    }
+    // The whole plan, as `float plan` makes it: an impossible sequence is refused here,
+    // not after the robot has moved.
+    float_shared::plan::run(&sc, &mut |_| {}).map_err(|e| CheckError::Other {
+        file: sc_file,
+        msg: e.to_string(),
+    })?;
     Ok((rig, sc))
 }
 
@@ -184,7 +228,7 @@ impl Watch {
 
 /// Runs the process set of `rig_path`; returns the run folder and the outcome.
 pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome)> {
-    let (rig, sc) = check(rig_path).map_err(anyhow::Error::msg)?;
+    let (rig, sc) = check(rig_path)?;
     let rig_abs = std::fs::canonicalize(rig_path)?;
     let cleaned = transport::clean_dead_nodes(&rig.domain)?;
     let alive = transport::alive_nodes(&rig.domain)?;

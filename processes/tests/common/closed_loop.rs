@@ -62,7 +62,8 @@ impl Chain {
         let cal = float_processes::tools::calibrate::read(&rig.resolve(&rig.psd.calibration))
             .map_err(|e| e.to_string())?;
         let acq = Acquisition::new(cal, AcquisitionConfig::from_rig(rig, &sc.model.granite));
-        let act = Actuator::for_model(&rig.actuator, rig.period_ns(), &sc.model)?;
+        let act =
+            Actuator::for_model(&rig.actuator, rig.period_ns(), &sc.model).map_err(|e| e.0)?;
         Ok(Self {
             acq,
             est: Estimator::from_rig(sc, rig),

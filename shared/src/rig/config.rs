@@ -12,6 +12,40 @@ use serde::Deserialize;
 use crate::psd::PsdOptics;
 use crate::rig::sys::cpu_list_text;
 
+/// Why a rig file cannot be used.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file cannot be read.
+    #[error("{file}: cannot read: {source}")]
+    Read {
+        /// The file.
+        file: String,
+        /// The error.
+        source: std::io::Error,
+    },
+    /// The TOML does not parse or does not match the format (the message names the field).
+    #[error("{file}: {msg}")]
+    Parse {
+        /// The file.
+        file: String,
+        /// What is wrong, with the field's path.
+        msg: String,
+    },
+    /// The values are invalid: every problem, as `path: message`.
+    #[error("{}", .problems.iter().map(|p| format!("{file}: {p}")).collect::<Vec<_>>().join("\n"))]
+    Invalid {
+        /// The file.
+        file: String,
+        /// Every problem found.
+        problems: Vec<String>,
+    },
+}
+
+/// A CPU placement that this host cannot give.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0}")]
+pub struct PlacementError(pub String);
+
 /// How the plant's ticks are timed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
@@ -182,8 +216,6 @@ pub struct SupervisorConfig {
     pub wn: f64,
     /// Damping ratio of the tracking. Default 1.
     pub zeta: f64,
-    /// An estimate older than this is stale: hold (ms). Default 100.
-    pub max_age_ms: f64,
     /// An estimate with a position standard deviation above this is too uncertain (m).
     pub max_sigma: f64,
     /// An estimate with a velocity standard deviation above this is too uncertain (m/s):
@@ -196,7 +228,6 @@ impl Default for SupervisorConfig {
         Self {
             wn: 0.8,
             zeta: 1.0,
-            max_age_ms: 100.0,
             max_sigma: 0.01,
             max_rate_sigma: 0.003,
         }
@@ -360,13 +391,13 @@ impl Default for Placement {
 impl Placement {
     /// The CPU of each process of [`PIPELINE`] on a host whose usable CPUs are `allowed`
     /// (ascending); `None` when nothing is pinned.
-    pub fn resolve(&self, allowed: &[usize]) -> Result<Option<[usize; 5]>, String> {
+    pub fn resolve(&self, allowed: &[usize]) -> Result<Option<[usize; 5]>, PlacementError> {
         let list: Vec<i64> = match self {
             Placement::Named(s) => match s.trim() {
                 "none" => return Ok(None),
                 "one-core" => match allowed.last() {
                     Some(c) => vec![*c as i64],
-                    None => return Err("no usable CPU found".into()),
+                    None => return Err(PlacementError("no usable CPU found".into())),
                 },
                 "spread" => allowed.iter().map(|c| *c as i64).collect(),
                 t => t
@@ -374,25 +405,25 @@ impl Placement {
                     .map(|x| x.trim().parse::<i64>())
                     .collect::<Result<Vec<_>, _>>()
                     .map_err(|_| {
-                        format!(
+                        PlacementError(format!(
                             "expected \"none\", \"one-core\", \"spread\" or a list of CPUs such as \"0,1\" (got {t:?})"
-                        )
+                        ))
                     })?,
             },
             Placement::Cpus(v) => v.clone(),
         };
         if list.is_empty() {
-            return Err("the CPU list is empty".into());
+            return Err(PlacementError("the CPU list is empty".into()));
         }
         let mut out = [0usize; 5];
         for (i, o) in out.iter_mut().enumerate() {
             let c = list[i % list.len()];
             if c < 0 || !allowed.contains(&(c as usize)) {
-                return Err(format!(
+                return Err(PlacementError(format!(
                     "CPU {c} (for {}) is not one this host lets the rig use ({})",
                     PIPELINE[i],
                     cpu_list_text(allowed)
-                ));
+                )));
             }
             *o = c as usize;
         }
@@ -486,7 +517,7 @@ impl Default for TimingConfig {
 
 impl TimingConfig {
     /// The CPU `process` is pinned to on this host, if any.
-    pub fn cpu_of(&self, process: &str) -> Result<Option<usize>, String> {
+    pub fn cpu_of(&self, process: &str) -> Result<Option<usize>, PlacementError> {
         let Some(cpus) = self.placement.resolve(&crate::rig::sys::allowed_cpus())? else {
             return Ok(None);
         };
@@ -559,20 +590,20 @@ pub struct RigConfig {
 
 impl RigConfig {
     /// Reads and validates a rig file. Errors are `file: path: message` lines.
-    pub fn from_file(path: &Path) -> Result<Self, String> {
+    pub fn from_file(path: &Path) -> Result<Self, ConfigError> {
         let file = path.display().to_string();
-        let text =
-            std::fs::read_to_string(path).map_err(|e| format!("{file}: cannot read: {e}"))?;
-        let mut cfg: RigConfig = toml::from_str(&text)
-            .map_err(|e| format!("{file}: {}", crate::tomlpath::describe(&text, &e)))?;
+        let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+            file: file.clone(),
+            source,
+        })?;
+        let mut cfg: RigConfig = toml::from_str(&text).map_err(|e| ConfigError::Parse {
+            file: file.clone(),
+            msg: crate::tomlpath::describe(&text, &e),
+        })?;
         cfg.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
         let problems = cfg.validate();
         if !problems.is_empty() {
-            return Err(problems
-                .iter()
-                .map(|p| format!("{file}: {p}"))
-                .collect::<Vec<_>>()
-                .join("\n"));
+            return Err(ConfigError::Invalid { file, problems });
         }
         Ok(cfg)
     }
@@ -680,7 +711,6 @@ impl RigConfig {
         let s = &self.supervisor;
         pos(s.wn, "supervisor.wn", &mut out);
         pos(s.zeta, "supervisor.zeta", &mut out);
-        pos(s.max_age_ms, "supervisor.max_age_ms", &mut out);
         pos(s.max_sigma, "supervisor.max_sigma", &mut out);
         pos(s.max_rate_sigma, "supervisor.max_rate_sigma", &mut out);
         let a = &self.actuator;
@@ -808,7 +838,7 @@ mod tests {
             Ok(Some([1, 0, 1, 0, 1]))
         );
         assert_eq!(p("placement = [2]").resolve(&allowed), Ok(Some([2; 5])));
-        let e = p("placement = [0, 7]").resolve(&allowed).unwrap_err();
+        let e = p("placement = [0, 7]").resolve(&allowed).unwrap_err().0;
         assert!(e.contains("CPU 7 (for psd)") && e.contains("0-2"), "{e}");
         assert!(p("placement = \"everywhere\"").resolve(&allowed).is_err());
         assert!(p("placement = []").resolve(&allowed).is_err());

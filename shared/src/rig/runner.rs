@@ -59,9 +59,15 @@ pub struct ProcessArgs<X: Args> {
 /// Why a process could not start.
 #[derive(Debug, thiserror::Error)]
 pub enum StartError {
-    /// The rig file or its scenario is invalid (the message names the file and field).
-    #[error("{0}")]
-    Config(String),
+    /// The rig file is invalid (the message names the file and field).
+    #[error(transparent)]
+    Config(#[from] crate::rig::config::ConfigError),
+    /// The scenario is invalid (the message names the file and field).
+    #[error(transparent)]
+    Scenario(#[from] crate::scenario::ScenarioError),
+    /// The placement of `[timing]` cannot be given on this host.
+    #[error("timing.placement: {0}")]
+    Placement(#[from] crate::rig::config::PlacementError),
     /// Placement, priority or memory locking failed.
     #[error(transparent)]
     Sys(#[from] sys::SysError),
@@ -133,11 +139,10 @@ impl<X: Args> Process<X> {
     /// of the pipeline), the node `name`, its health (starting) and its tick log.
     pub fn start(name: &'static str, placed_as: &str) -> Result<Self, StartError> {
         let args = ProcessArgs::<X>::parse();
-        let rig = RigConfig::from_file(&args.rig).map_err(StartError::Config)?;
-        let scenario = Scenario::from_file(&rig.resolve(&rig.scenario))
-            .map_err(|e| StartError::Config(e.to_string()))?;
+        let rig = RigConfig::from_file(&args.rig)?;
+        let scenario = Scenario::from_file(&rig.resolve(&rig.scenario))?;
         let timing = &rig.timing;
-        if let Some(c) = timing.cpu_of(placed_as).map_err(StartError::Config)? {
+        if let Some(c) = timing.cpu_of(placed_as)? {
             sys::pin_to_cpu(c)?;
         }
         if timing.lock_memory {

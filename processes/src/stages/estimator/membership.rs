@@ -6,7 +6,7 @@
 use float_shared::geom::{rotate, Pose};
 use float_shared::kinematics::{self, NJ};
 use float_shared::model::{ArmId, TableId};
-use float_shared::wire::{event_kind, SupervisorStatus};
+use float_shared::wire::{EventKind, SupervisorStatus};
 use float_shared::world::{Dock, Holder, Owner, World};
 use glam::DVec2;
 use nalgebra::{SMatrix, SVector};
@@ -47,7 +47,10 @@ impl Estimator {
     /// Takes the supervisor's membership if the estimator waits for it; the events
     /// announced up to its `event_seq` count as applied. Returns whether it was taken; an
     /// inconsistent membership is an error (and is not taken).
-    pub fn take_membership(&mut self, m: &float_shared::wire::Membership) -> Result<bool, String> {
+    pub fn take_membership(
+        &mut self,
+        m: &float_shared::wire::Membership,
+    ) -> Result<bool, float_shared::wire::MembershipError> {
         if !self.await_members {
             return Ok(false);
         }
@@ -105,12 +108,12 @@ impl Estimator {
     }
 
     fn apply_event(&mut self, st: &SupervisorStatus) {
-        let ok = match st.event_kind {
-            event_kind::DOCK => self.on_dock(st),
-            event_kind::PICKUP => self.on_pickup(st),
-            event_kind::RELEASE => self.on_release(st),
-            event_kind::JOIN => self.on_join(st),
-            _ => false,
+        let ok = match st.event() {
+            Ok(EventKind::Dock) => self.on_dock(st),
+            Ok(EventKind::Pickup) => self.on_pickup(st),
+            Ok(EventKind::Release) => self.on_release(st),
+            Ok(EventKind::Join) => self.on_join(st),
+            Ok(EventKind::None) | Err(_) => false,
         };
         if ok {
             self.counters.events_applied += 1;
@@ -325,7 +328,7 @@ impl Estimator {
         }
         let (_, t, w, k) = best?;
         Some(SupervisorStatus {
-            event_kind: event_kind::DOCK,
+            event_kind: EventKind::Dock.into(),
             event_part: w as u8,
             event_arm: arm.index() as u8,
             event_table: t.index() as u8,
@@ -538,7 +541,7 @@ mod tests {
         // Event 4 counts as applied: announcing it again changes nothing.
         let st = SupervisorStatus {
             event_seq: 4,
-            event_kind: event_kind::PICKUP,
+            event_kind: EventKind::Pickup.into(),
             ..SupervisorStatus::default()
         };
         assert!(!e.set_supervisor(&st));

@@ -83,7 +83,7 @@ impl Estimator {
                     event_seq: m.event_seq,
                 },
                 Ok(false) => MembershipOutcome::Ignored,
-                Err(e) => MembershipOutcome::Rejected(e),
+                Err(e) => MembershipOutcome::Rejected(e.0),
             },
         };
         for s in inputs.status {
@@ -115,7 +115,7 @@ mod tests {
     use float_shared::model::{ArmId, TableId};
     use float_shared::rig::EstimatorConfig;
     use float_shared::scenario::Scenario;
-    use float_shared::wire::{event_kind, Stamp};
+    use float_shared::wire::{EventKind, Stamp};
     use float_shared::world::{Holder, World};
 
     const PERIOD_NS: u64 = 10_000_000;
@@ -236,7 +236,7 @@ mod tests {
         let pickup = SupervisorStatus {
             event_seq: 3,
             event_tick: 1,
-            event_kind: event_kind::PICKUP,
+            event_kind: EventKind::Pickup.into(),
             event_part: 0,
             event_arm: 0,
             event_table: 0,
@@ -325,7 +325,7 @@ mod tests {
         let reason = e.clone().take_membership(&broken).unwrap_err();
         assert_eq!(
             cycle(&mut e, 1, &[older, broken]),
-            MembershipOutcome::Rejected(reason)
+            MembershipOutcome::Rejected(reason.0)
         );
         assert!(e.awaits_membership());
         assert_eq!(e.holders().0, &w.holders[..]);
@@ -337,7 +337,7 @@ mod tests {
         assert_eq!(e.holders().0, &holders[..]);
         let seven = SupervisorStatus {
             event_seq: 7,
-            event_kind: event_kind::PICKUP,
+            event_kind: EventKind::Pickup.into(),
             ..SupervisorStatus::default()
         };
         assert!(!e.set_supervisor(&seven), "events up to 7 count as applied");

@@ -7,7 +7,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
-use float_shared::ipc;
+use float_shared::rig::{sys, transport};
 
 use super::stalls::{segment, Segment};
 use super::stats::Series;
@@ -129,7 +129,7 @@ fn wait_exit(p: &mut Peer, limit: Duration, what: &str, log: &Path) -> Result<()
             }
             bail!("{what} failed ({st}; see {})", log.display());
         }
-        if t.elapsed() > limit || ipc::termination_requested() {
+        if t.elapsed() > limit || sys::termination_requested() {
             let _ = p.0.kill();
             bail!("{what} did not finish (see {})", log.display());
         }
@@ -193,7 +193,7 @@ fn baseline(
                 rlog.display()
             );
         }
-        if t.elapsed() > Duration::from_secs(20) || ipc::termination_requested() {
+        if t.elapsed() > Duration::from_secs(20) || sys::termination_requested() {
             bail!("baseline receiver not ready (see {})", rlog.display());
         }
         std::thread::sleep(Duration::from_millis(5));
@@ -212,7 +212,7 @@ fn baseline(
     drop(send);
     drop(recv);
     if transport == "iox" {
-        let _ = ipc::clean_dead_nodes(&pr.rig.domain);
+        let _ = transport::clean_dead_nodes(&pr.rig.domain);
     }
     let _ = std::fs::remove_file(&socket);
     r?;

@@ -34,9 +34,10 @@
 //! `prepare.rs`, the stall detector in `stalls.rs`, the statistics in `stats.rs`, the
 //! baselines in `baselines.rs`, and the printed report and the files in `report.rs`.
 //!
-//! [`TickRecord`]: float_shared::ipc::TickRecord
+//! [`TickRecord`]: float_shared::rig::timing::TickRecord
 
 mod baselines;
+pub mod peer;
 mod prepare;
 mod report;
 mod stalls;
@@ -49,9 +50,9 @@ use std::time::Duration;
 
 use crate::say;
 use anyhow::{bail, Context, Result};
-use float_shared::ipc::WaitMode;
 use float_shared::records::folder;
 use float_shared::rig::RigConfig;
+use float_shared::rig::WaitMode;
 
 use crate::tools::up::{self, Outcome, UpOptions};
 use baselines::{hop_kinds, run_baselines, HopKind};

@@ -6,8 +6,8 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
-use float_shared::ipc::{self, WaitMode};
 use float_shared::records::folder;
+use float_shared::rig::{sys, WaitMode};
 use float_shared::rig::{Boundary, Placement, RigConfig};
 
 use super::{BenchOptions, Prepared};
@@ -25,7 +25,7 @@ fn abs_string(p: &Path) -> String {
 /// input (exit code 2).
 pub fn prepare(opts: &BenchOptions) -> Result<Prepared, String> {
     let file = opts.rig.display().to_string();
-    let (rig, _) = up::check(&opts.rig)?;
+    let (rig, _) = up::check(&opts.rig).map_err(|e| e.to_string())?;
     let rate = check_options(opts, &rig, &file)?;
     let mut notes = Vec::new();
     let physics = physics_rate(&rig, rate, &mut notes);
@@ -58,8 +58,8 @@ pub fn prepare(opts: &BenchOptions) -> Result<Prepared, String> {
     // Both must be valid rig files: check them as the processes will.
     let rt = check_derived(opts, &file, &realtime, "bench")?;
     check_derived(opts, &file, &lockstep, "lockstep")?;
-    let allowed = ipc::allowed_cpus();
-    let cpus = rt.timing.placement.resolve(&allowed)?;
+    let allowed = sys::allowed_cpus();
+    let cpus = rt.timing.placement.resolve(&allowed).map_err(|e| e.0)?;
     Ok(Prepared {
         opts: opts.clone(),
         rig: rt,

@@ -8,7 +8,7 @@ use std::io::Write as _;
 use std::path::Path;
 
 use anyhow::{bail, Context, Result};
-use float_shared::ipc::WaitMode;
+use float_shared::rig::WaitMode;
 use float_shared::rig::{cpu_list_text, PIPELINE};
 use plotters::coord::Shift;
 use plotters::element::DashedPathElement;

@@ -9,7 +9,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Result;
-use float_shared::ipc;
+use float_shared::rig::sys;
 
 /// The oversleeps of one detector thread: `(sleep start, oversleep)` (ns) per 1 ms sleep.
 pub(super) struct DetectorLog {
@@ -38,13 +38,13 @@ impl Detectors {
             .map(|&cpu| {
                 let stop = stop.clone();
                 std::thread::spawn(move || {
-                    let pinned = ipc::pin_to_cpu(cpu).is_ok();
-                    let fifo = pinned && ipc::set_fifo(priority).is_ok();
+                    let pinned = sys::pin_to_cpu(cpu).is_ok();
+                    let fifo = pinned && sys::set_fifo(priority).is_ok();
                     let mut samples = Vec::with_capacity(1 << 16);
                     while !stop.load(Ordering::Relaxed) {
-                        let t0 = ipc::now_ns();
+                        let t0 = sys::now_ns();
                         std::thread::sleep(Duration::from_millis(1));
-                        let t1 = ipc::now_ns();
+                        let t1 = sys::now_ns();
                         samples.push((t0, (t1 - t0).saturating_sub(1_000_000)));
                     }
                     DetectorLog { cpu, fifo, samples }
@@ -114,9 +114,9 @@ pub(super) fn segment<T>(
     f: impl FnOnce() -> Result<T>,
 ) -> Result<T> {
     let s0 = cpu_times();
-    let start_ns = ipc::now_ns();
+    let start_ns = sys::now_ns();
     let r = f();
-    let end_ns = ipc::now_ns();
+    let end_ns = sys::now_ns();
     let s1 = cpu_times();
     let mut cpus: Vec<(usize, f64, u64)> = s1
         .iter()

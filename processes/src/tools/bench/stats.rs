@@ -6,7 +6,7 @@ use std::collections::HashMap;
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use float_shared::ipc::{self, TickRecord};
+use float_shared::rig::timing::{self, TickRecord};
 use float_shared::rig::PIPELINE;
 
 use super::stalls::overlaps;
@@ -62,7 +62,7 @@ pub(super) fn read_ticks(dir: &Path) -> Result<Vec<Tick>> {
     let mut maps: Vec<HashMap<u64, TickRecord>> = Vec::new();
     for p in PIPELINE {
         let path = dir.join(format!("timing_{p}.bin"));
-        let recs = ipc::read_tick_log(&path)
+        let recs = timing::read_tick_log(&path)
             .with_context(|| format!("{} (see {}/{p}.log)", path.display(), dir.display()))?;
         maps.push(recs.into_iter().map(|r| (r.tick, r)).collect());
     }
