@@ -15,9 +15,10 @@ pub mod serve;
 pub mod sim;
 
 pub use dynamics::{
-    bias_forces, computed_torque, external_gen_forces, forward_dynamics, mass_matrix, momenta,
-    rk4_step, rk4_step_damped, rk4_step_with, Axes, DynError, ExternalForce, GenVector, MassMatrix,
-    Momenta, RobotDynState, NDOF,
+    base_rates_from_momentum, bias_forces, computed_torque, external_gen_forces, forward_dynamics,
+    mass_matrix, momenta, rk4_step, rk4_step_damped, rk4_step_with, robot_momentum, Axes, DynError,
+    ExternalForce, GenVector, MassMatrix, Momenta, Momentum, MomentumForm, MomentumState,
+    RobotDynState, NDOF,
 };
 pub use sensors::{counts_to_angle, encoder_counts, NoiseRng, PsdSensor};
 pub use sim::{EventBodies, Latch, LatchTarget, PlantEvent, PlantEventKind, PlantSim, SimError};

@@ -32,21 +32,36 @@
 //! - `Q` holds the joint torques and the generalized forces `J^T F` of external forces
 //!   and moments.
 //!
-//! `M` (9x9, symmetric positive definite for positive masses) is factored by a block
-//! Cholesky that uses its arrow structure (the arms couple only through the base), on
-//! the stack; nothing allocates. A factorization failure is
+//! `M` (9x9, symmetric positive definite for positive masses) is assembled and solved in
+//! its arrow structure (the arms couple only through the base: block elimination with
+//! explicit 3x3 inverses, `dynamics/arrow.rs`), on the stack; nothing allocates. A
+//! matrix that is not positive definite is
 //! reported as [`DynError::NotPositiveDefinite`], non-finite input or output as
 //! [`DynError::NonFinite`].
+//!
+//! [`MomentumForm`] integrates the same equations with the total momentum as a state
+//! variable instead of the base rates, which conserves momentum exactly between
+//! impulses (see its module, `dynamics/momentum.rs`); the plant uses it.
 //!
 //! The energy and momenta of [`momenta`] are computed independently, from the body
 //! velocities of [`float_shared::kinematics::body_frames`], so the tests can use them to
 //! check the equations of motion.
 
-use float_shared::geom::{cross, perp, Pose, Twist};
+mod arrow;
+mod momentum;
+
+pub use momentum::{
+    base_rates_from_momentum, robot_momentum, Momentum, MomentumForm, MomentumState, MAX_TRACKED,
+};
+
+use float_shared::geom::{cross, Pose, Twist};
 use float_shared::kinematics::{body_frames, RobotInertia, NB, NJ};
 use float_shared::model::{ArmId, RobotModel};
 use glam::DVec2;
 use nalgebra::{Cholesky, SMatrix, SVector};
+
+#[cfg(test)]
+use arrow::Arrow;
 
 /// Number of degrees of freedom: base `(x0, y0, theta0)` and six joints.
 pub const NDOF: usize = 3 + NJ;
@@ -224,10 +239,16 @@ struct Kin {
     c: [DVec2; NB],
     /// Joint positions relative to the base origin (joint k is link k+1's frame origin).
     joint: [DVec2; NJ],
-    /// Velocity-product accelerations of the centres of mass.
+    /// Velocity-product accelerations of the centres of mass ([`Kin::set_rates`]).
     beta: [DVec2; NB],
     /// `(cos, sin)` of each body frame's absolute angle.
     rot: [DVec2; NB],
+    /// Base origin to each arm's shoulder.
+    shoulder: [DVec2; 2],
+    /// Joint `j` to joint `j + 1` (the length of link `j + 1` along its frame's X).
+    seg: [DVec2; NJ],
+    /// Each link's frame origin (its joint) to its centre of mass (unused for the base).
+    rc: [DVec2; NB],
 }
 
 #[inline]
@@ -237,44 +258,68 @@ fn rot_cs(cs: DVec2, v: DVec2) -> DVec2 {
 
 impl Kin {
     fn new(robot: &RobotModel, inertia: &RobotInertia, s: &RobotDynState) -> Self {
-        let th = s.base.theta;
-        let w0 = s.base_vel[2];
+        let mut k = Kin::positions(robot, inertia, s.base.theta, &s.q);
+        k.set_rates(s.base_vel[2], &s.qd);
+        k
+    }
+
+    /// The geometry at base angle `th` and joint angles `q` (what the mass matrix and the
+    /// external forces need); `beta` is zero until [`Kin::set_rates`].
+    fn positions(robot: &RobotModel, inertia: &RobotInertia, th: f64, q: &[f64; NJ]) -> Self {
         let (s0, c0) = th.sin_cos();
         let mut k = Kin {
             c: [DVec2::ZERO; NB],
             joint: [DVec2::ZERO; NJ],
             beta: [DVec2::ZERO; NB],
             rot: [DVec2::ZERO; NB],
+            shoulder: [DVec2::ZERO; 2],
+            seg: [DVec2::ZERO; NJ],
+            rc: [DVec2::ZERO; NB],
         };
         k.rot[0] = DVec2::new(c0, s0);
         k.c[0] = rot_cs(k.rot[0], inertia.bodies[0].com);
-        k.beta[0] = -w0 * w0 * k.c[0];
         for arm in ArmId::BOTH {
             let m = robot.arm(arm);
             let j0 = 3 * arm.index();
             let mut p = rot_cs(k.rot[0], m.shoulder);
-            let mut bp = -w0 * w0 * p;
+            k.shoulder[arm.index()] = p;
             let mut phi = th + m.zero_angle;
-            let mut w = w0;
             for i in 0..3 {
                 let j = j0 + i;
                 let b = j + 1;
-                phi += s.q[j];
-                w += s.qd[j];
+                phi += q[j];
                 let (sn, cs) = phi.sin_cos();
                 let u = DVec2::new(cs, sn);
                 k.rot[b] = u;
                 k.joint[j] = p;
                 let rc = rot_cs(u, inertia.bodies[b].com);
-                let w2 = w * w;
+                k.rc[b] = rc;
                 k.c[b] = p + rc;
-                k.beta[b] = bp - w2 * rc;
                 let seg = u * m.links[i].length;
+                k.seg[j] = seg;
                 p += seg;
-                bp -= w2 * seg;
             }
         }
         k
+    }
+
+    /// The velocity-product accelerations for base rate `w0` and joint rates `qd`: every
+    /// segment of the chain rotating at its absolute rate `w` contributes `-w^2 r`.
+    fn set_rates(&mut self, w0: f64, qd: &[f64; NJ]) {
+        self.beta[0] = -w0 * w0 * self.c[0];
+        for arm in 0..2 {
+            let j0 = 3 * arm;
+            let mut bp = -w0 * w0 * self.shoulder[arm];
+            let mut w = w0;
+            for i in 0..3 {
+                let j = j0 + i;
+                let b = j + 1;
+                w += qd[j];
+                let w2 = w * w;
+                self.beta[b] = bp - w2 * self.rc[b];
+                bp -= w2 * self.seg[j];
+            }
+        }
     }
 
     /// The joints that move body `b`: joints `j0..b` of its arm (none for the base).
@@ -288,38 +333,11 @@ impl Kin {
     }
 
     fn mass_matrix(&self, inertia: &RobotInertia) -> MassMatrix {
-        let mut m = MassMatrix::zeros();
-        for b in 0..NB {
-            let mp = &inertia.bodies[b];
-            let (mb, ib) = (mp.mass, mp.inertia);
-            let cb = self.c[b];
-            let pc = perp(cb);
-            m[(0, 0)] += mb;
-            m[(1, 1)] += mb;
-            m[(0, 2)] += mb * pc.x;
-            m[(1, 2)] += mb * pc.y;
-            m[(2, 2)] += mb * cb.length_squared() + ib;
-            for j in Self::joints_of(b) {
-                let dj = perp(cb - self.joint[j]);
-                m[(0, 3 + j)] += mb * dj.x;
-                m[(1, 3 + j)] += mb * dj.y;
-                m[(2, 3 + j)] += mb * pc.dot(dj) + ib;
-                for kk in Self::joints_of(b).start..=j {
-                    let dk = perp(cb - self.joint[kk]);
-                    m[(3 + kk, 3 + j)] += mb * dk.dot(dj) + ib;
-                }
-            }
-        }
-        for r in 0..NDOF {
-            for c in 0..r {
-                m[(r, c)] = m[(c, r)];
-            }
-        }
-        m
+        self.arrow(inertia).to_matrix()
     }
 
-    fn bias(&self, inertia: &RobotInertia) -> GenVector {
-        let mut h = GenVector::zeros();
+    fn bias(&self, inertia: &RobotInertia) -> [f64; NDOF] {
+        let mut h = [0.0; NDOF];
         for b in 0..NB {
             let f = inertia.bodies[b].mass * self.beta[b];
             let cb = self.c[b];
@@ -334,8 +352,8 @@ impl Kin {
     }
 
     /// Generalized forces of the external forces (joint torques not included).
-    fn external(&self, ext: &[ExternalForce]) -> Result<GenVector, DynError> {
-        let mut q = GenVector::zeros();
+    fn external(&self, ext: &[ExternalForce]) -> Result<[f64; NDOF], DynError> {
+        let mut q = [0.0; NDOF];
         for e in ext {
             let b = e.body;
             if b >= NB {
@@ -384,94 +402,15 @@ fn check_inputs(
     Ok(())
 }
 
-/// Cholesky factor of a symmetric 3x3 block (lower triangle, row-major), or `None` if the
-/// block is not positive definite.
-#[inline]
-fn chol3(a: &[[f64; 3]; 3]) -> Option<[[f64; 3]; 3]> {
-    let mut l = [[0.0; 3]; 3];
-    for i in 0..3 {
-        for j in 0..=i {
-            let sum = a[i][j] - (0..j).map(|k| l[i][k] * l[j][k]).sum::<f64>();
-            if i == j {
-                if sum.is_nan() || sum <= 0.0 {
-                    return None;
-                }
-                l[i][i] = sum.sqrt();
-            } else {
-                l[i][j] = sum / l[j][j];
-            }
-        }
-    }
-    Some(l)
-}
-
-/// `L^-1 b` (forward substitution).
-#[inline]
-fn fwd3(l: &[[f64; 3]; 3], b: [f64; 3]) -> [f64; 3] {
-    let y0 = b[0] / l[0][0];
-    let y1 = (b[1] - l[1][0] * y0) / l[1][1];
-    let y2 = (b[2] - l[2][0] * y0 - l[2][1] * y1) / l[2][2];
-    [y0, y1, y2]
-}
-
-/// `L^-T y` (back substitution).
-#[inline]
-fn back3(l: &[[f64; 3]; 3], y: [f64; 3]) -> [f64; 3] {
-    let x2 = y[2] / l[2][2];
-    let x1 = (y[1] - l[2][1] * x2) / l[1][1];
-    let x0 = (y[0] - l[1][0] * x1 - l[2][0] * x2) / l[0][0];
-    [x0, x1, x2]
-}
-
-/// Solves `M x = r` for the robot's mass matrix by a block Cholesky factorization that
-/// uses its arrow structure: the two arms' 3x3 blocks couple only through the base rows
-/// (`M[arm A, arm B] = 0`). It is the Cholesky factorization of `M` with the rows
-/// reordered (arm A, arm B, base), as stable, and exact for this structure; `None` when
-/// `M` is not positive definite. About 5x faster than a dense 9x9 factorization.
+/// Solves `M x = r` for the robot's mass matrix by the block elimination of its arrow
+/// structure ([`Arrow::solve`]); `None` when `M` is not positive definite.
+#[cfg(test)]
 fn solve_arrow(m: &MassMatrix, r: &GenVector) -> Option<GenVector> {
-    let block = |r0: usize, c0: usize| -> [[f64; 3]; 3] {
-        std::array::from_fn(|i| std::array::from_fn(|j| m[(r0 + i, c0 + j)]))
-    };
-    // Per arm: L L^T = M_aa, Y = L^-1 M_ab (3x3, columns = base coordinates), y = L^-1 r_a.
-    let mut s_bb = block(0, 0);
-    let mut s_b = [r[0], r[1], r[2]];
-    let mut fac = [([[0.0; 3]; 3], [[0.0; 3]; 3], [0.0; 3]); 2];
-    for (arm, f) in fac.iter_mut().enumerate() {
-        let o = 3 + 3 * arm;
-        let l = chol3(&block(o, o))?;
-        let mab = block(o, 0);
-        let mut y = [[0.0; 3]; 3];
-        for c in 0..3 {
-            let col = fwd3(&l, [mab[0][c], mab[1][c], mab[2][c]]);
-            for i in 0..3 {
-                y[i][c] = col[i];
-            }
-        }
-        let yr = fwd3(&l, [r[o], r[o + 1], r[o + 2]]);
-        for i in 0..3 {
-            for j in 0..3 {
-                s_bb[i][j] -= (0..3).map(|k| y[k][i] * y[k][j]).sum::<f64>();
-            }
-            s_b[i] -= (0..3).map(|k| y[k][i] * yr[k]).sum::<f64>();
-        }
-        *f = (l, y, yr);
-    }
-    let lb = chol3(&s_bb)?;
-    let xb = back3(&lb, fwd3(&lb, s_b));
-    let mut x = GenVector::zeros();
-    x[0] = xb[0];
-    x[1] = xb[1];
-    x[2] = xb[2];
-    for (arm, (l, y, yr)) in fac.iter().enumerate() {
-        let o = 3 + 3 * arm;
-        let rhs: [f64; 3] =
-            std::array::from_fn(|i| yr[i] - (0..3).map(|k| y[i][k] * xb[k]).sum::<f64>());
-        let xa = back3(l, rhs);
-        x[o] = xa[0];
-        x[o + 1] = xa[1];
-        x[o + 2] = xa[2];
-    }
-    Some(x)
+    let mut rr = [0.0; NDOF];
+    rr.copy_from_slice(r.as_slice());
+    Arrow::from_matrix(m)
+        .solve(&rr)
+        .map(|x| GenVector::from_column_slice(&x))
 }
 
 /// The mass matrix `M(g)` for the coordinates `(x0, y0, theta0, q)` (depends on the base
@@ -483,7 +422,7 @@ pub fn mass_matrix(robot: &RobotModel, inertia: &RobotInertia, s: &RobotDynState
 /// The velocity-product (Coriolis and centrifugal) generalized forces `h(g, g_dot)`: the
 /// generalized forces that would have to act for `g_ddot = 0`.
 pub fn bias_forces(robot: &RobotModel, inertia: &RobotInertia, s: &RobotDynState) -> GenVector {
-    Kin::new(robot, inertia, s).bias(inertia)
+    GenVector::from_column_slice(&Kin::new(robot, inertia, s).bias(inertia))
 }
 
 /// The generalized forces `J^T F` of external forces and moments (torques not included).
@@ -493,7 +432,9 @@ pub fn external_gen_forces(
     s: &RobotDynState,
     ext: &[ExternalForce],
 ) -> Result<GenVector, DynError> {
-    Kin::new(robot, inertia, s).external(ext)
+    Ok(GenVector::from_column_slice(
+        &Kin::new(robot, inertia, s).external(ext)?,
+    ))
 }
 
 /// Forward dynamics: the base acceleration `[x0_ddot, y0_ddot, theta0_ddot]` (of the base
@@ -508,20 +449,20 @@ pub fn forward_dynamics(
 ) -> Result<([f64; 3], [f64; NJ]), DynError> {
     check_inputs(s, tau, "joint torque", ext)?;
     let k = Kin::new(robot, inertia, s);
-    let m = k.mass_matrix(inertia);
-    let mut rhs = k.external(ext)? - k.bias(inertia);
+    let mut rhs = k.external(ext)?;
+    let h = k.bias(inertia);
+    for i in 0..NDOF {
+        rhs[i] -= h[i];
+    }
     for j in 0..NJ {
         rhs[3 + j] += tau[j];
     }
-    let a = solve_arrow(&m, &rhs).ok_or(DynError::NotPositiveDefinite)?;
-    let mut base = [0.0; 3];
-    let mut qdd = [0.0; NJ];
-    for i in 0..3 {
-        base[i] = a[i];
-    }
-    for j in 0..NJ {
-        qdd[j] = a[3 + j];
-    }
+    let a = k
+        .arrow(inertia)
+        .solve(&rhs)
+        .ok_or(DynError::NotPositiveDefinite)?;
+    let base = [a[0], a[1], a[2]];
+    let qdd: [f64; NJ] = std::array::from_fn(|j| a[3 + j]);
     if !a.iter().all(|v| v.is_finite()) {
         return Err(DynError::NonFinite("acceleration"));
     }
@@ -543,7 +484,8 @@ pub fn computed_torque(
     check_inputs(s, qdd, "joint acceleration", ext)?;
     let k = Kin::new(robot, inertia, s);
     let m = k.mass_matrix(inertia);
-    let rhs = k.external(ext)? - k.bias(inertia);
+    let rhs = GenVector::from_column_slice(&k.external(ext)?)
+        - GenVector::from_column_slice(&k.bias(inertia));
     let qv = SVector::<f64, NJ>::from_column_slice(qdd);
     let mbb = m.fixed_view::<3, 3>(0, 0).into_owned();
     let mbq = m.fixed_view::<3, NJ>(0, 3);
