@@ -21,4 +21,6 @@ pub use dynamics::{
     RobotDynState, NDOF,
 };
 pub use sensors::{counts_to_angle, encoder_counts, NoiseRng, PsdSensor};
-pub use sim::{EventBodies, Latch, LatchTarget, PlantEvent, PlantEventKind, PlantSim, SimError};
+pub use sim::{
+    EventBodies, Latch, LatchTarget, PhysicsStep, PlantEvent, PlantEventKind, PlantSim, SimError,
+};

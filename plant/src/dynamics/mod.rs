@@ -41,14 +41,14 @@
 //!
 //! [`MomentumForm`] integrates the same equations with the total momentum as a state
 //! variable instead of the base rates, which conserves momentum exactly between
-//! impulses (see its module, `dynamics/momentum.rs`); the plant uses it.
+//! impulses (see [`momentum`]); the plant uses it.
 //!
 //! The energy and momenta of [`momenta`] are computed independently, from the body
 //! velocities of [`float_shared::kinematics::body_frames`], so the tests can use them to
 //! check the equations of motion.
 
 mod arrow;
-mod momentum;
+pub mod momentum;
 
 pub use momentum::{
     base_rates_from_momentum, robot_momentum, Momentum, MomentumForm, MomentumState, MAX_TRACKED,

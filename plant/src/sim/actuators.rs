@@ -15,6 +15,17 @@ use nalgebra::{Cholesky, SMatrix};
 use super::{PlantSim, MAX_INTEGRATION_SUBSTEPS};
 use crate::dynamics::{mass_matrix, RobotDynState};
 
+/// The largest `h |s|` of one RK4 step for the servos' fastest mode `s` (a real root:
+/// the default servo is overdamped on every link).
+///
+/// RK4 multiplies a mode `exp(s t)` by `R(z) = 1 + z + z^2/2 + z^3/6 + z^4/24` per step,
+/// `z = h s`. At `|z| = 1.5` (the old rule, `|z| <= 2`, stable only) `R` is 23 % off
+/// `exp(z)` per step; at `|z| = 1` it is 1.9 % off, and a transient of the mode (what a
+/// servo reference that changes slope excites) is right to 0.7 % of its amplitude at
+/// every step of its decay. The momentum does not depend on this (it is a state, see
+/// [`crate::dynamics::MomentumForm`]); the joint path does.
+pub const FAST_MODE_STEP: f64 = 1.0;
+
 /// Pending thrust intervals kept per valve (the delays span at most a few periods).
 const VALVE_INTERVALS: usize = 16;
 
@@ -257,7 +268,9 @@ impl PlantSim {
     /// With the base free, the joints' effective inertia is `(M^-1)_qq^-1` (the Schur
     /// complement); the servo's stiffness and damping are `kp I` and `kd I`, so each mode
     /// with eigenvalue `mu` of `(M^-1)_qq` has `s^2 + kd mu s + kp mu = 0`. The largest
-    /// `mu` (power iteration) gives the fastest root; `n = ceil(h |s| / 2)`.
+    /// `mu` (power iteration, 5 % margin) gives the fastest root;
+    /// `n = ceil(h |s| / FAST_MODE_STEP)`: chosen for the accuracy of that mode, not only
+    /// for RK4's stability (see [`FAST_MODE_STEP`]).
     pub(super) fn servo_substeps(&self) -> usize {
         let m = mass_matrix(&self.model.robot, &self.ri, &self.robot);
         let Some(ch) = Cholesky::new(m) else {
@@ -283,7 +296,8 @@ impl PlantSim {
         } else {
             c.sqrt()
         };
-        ((self.h * s / 2.0).ceil() as usize).clamp(self.n_int_min, MAX_INTEGRATION_SUBSTEPS)
+        ((self.h * s / FAST_MODE_STEP).ceil() as usize)
+            .clamp(self.n_int_min, MAX_INTEGRATION_SUBSTEPS)
     }
 
     /// Valve-seconds open over the last tick, summed over the eight nozzles (0: every

@@ -414,6 +414,7 @@ impl PlantSim {
                 self.robot = RobotDynState::from_coords(&self.robot.coords(), &r);
             }
         }
+        self.resync_momentum();
     }
 
     fn pickup(&mut self, arm: ArmId, l: Latch, w: usize, t: f64) {

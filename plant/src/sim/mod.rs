@@ -4,21 +4,34 @@
 //!
 //! # State and integration
 //!
-//! - **Robot**: the 9-DOF forward dynamics of [`crate::dynamics`] (base origin, base
-//!   angle, six joints), RK4. Parts held by a gripper, and a table latched to it, are
+//! - **Robot**: the 9-DOF equations of motion of [`crate::dynamics`] (base origin, base
+//!   angle, six joints) in momentum form ([`crate::dynamics::MomentumForm`]): the state
+//!   is the coordinates, the joint rates and the robot's total linear and angular
+//!   momentum; the base rates follow from the momentum map at every RK4 stage. The
+//!   momentum changes only by the impulses of the external forces (thrust, tilt), the
+//!   drag, and the events' impulsive maps below; with none of them it keeps its bits,
+//!   so the plant conserves momentum to rounding in free motion whatever the servo
+//!   stiffness and the step. Parts held by a gripper, and a table latched to it, are
 //!   lumped into that arm's link 3 (parallel-axis sums, as
 //!   `float_shared::world::World::robot_inertia` does for parts), which keeps the tree
-//!   dynamics exact: a docked table is just a heavier link 3.
+//!   dynamics exact: a docked table is just a heavier link 3. After an event (capture,
+//!   pickup, release, unlatch, join) the momentum is taken again from the new state: the
+//!   events conserve the total momentum, they move it between the robot and a table.
 //! - **Free tables**: rigid bodies of 3 DOF whose mass properties include the workpieces
 //!   in their slots; their motion under the uniform tilt force and the drag is integrated
-//!   in closed form.
+//!   in closed form (exact: without drag and tilt their momentum is constant).
 //! - One control period ([`PlantSim::step`]) is `rig.substeps()` physics steps of
 //!   `h = 1 / physics_rate_hz`. Each physics step is integrated with `n` RK4 steps of
-//!   `h / n`, `n >= 1` chosen each period so that the stiffest servo mode stays well
-//!   inside RK4's stability region (`|h s| <= 2` for its roots `s`, see
-//!   [`PlantSim::integration_substeps`]). With the default gains and bare arms the fastest
-//!   root is 3000-4500 1/s (the 0.5 kg link 3 on `kd = 4`): `n = 2` or 3 at 1 kHz; with a
-//!   table on link 3, `n = 1`.
+//!   `h / n`, `n` chosen every period for the ACCURACY of the stiffest servo mode `s`:
+//!   `h |s| / n <= FAST_MODE_STEP` (= 1, where RK4 follows `exp(s t)` to 2 % per step;
+//!   the former rule, `<= 2`, asked only for stability and integrated the mode at
+//!   1.3-1.9, 10-25 % off per step; see [`FAST_MODE_STEP`] and
+//!   [`PlantSim::integration_substeps`]). With the default gains and bare arms the
+//!   fastest root is 3000-4500 1/s (the 0.5 kg link 3 on `kd = 4`): `n = 3` to 5 at
+//!   1 kHz; with a table on link 3, `n = 1`.
+//! - [`PlantSim::step_observed`] shows the state after every physics step
+//!   ([`PhysicsStep`]: the ground truth at the physics rate, with each thruster's
+//!   impulse over the step, which is exactly what it added to the momentum).
 //!
 //! # Actuators
 //!
@@ -114,8 +127,11 @@
 mod actuators;
 mod frames;
 mod latch;
+mod observe;
 
+pub use actuators::FAST_MODE_STEP;
 pub use latch::{EventBodies, Latch, LatchTarget, PlantEvent, PlantEventKind};
+pub use observe::PhysicsStep;
 
 use float_shared::geom::{rotate, Pose, Twist};
 use float_shared::kinematics::{body_frames, RobotInertia, NB, NJ};
@@ -127,7 +143,8 @@ use float_shared::world::{Owner, RobotState, TableState, World};
 use glam::DVec2;
 
 use crate::dynamics::{
-    forward_dynamics, rk4_step_damped, Axes, DynError, ExternalForce, RobotDynState,
+    forward_dynamics, robot_momentum, Axes, DynError, ExternalForce, Momentum, MomentumForm,
+    MomentumState, RobotDynState,
 };
 use crate::sensors::{NoiseRng, PsdSensor};
 use actuators::{Servos, Valve};
@@ -174,6 +191,9 @@ pub struct PlantSim {
     period_ns: u64,
     tick: u64,
     robot: RobotDynState,
+    /// The robot's total momentum (its lumped loads included): the state the base rates
+    /// follow from (see "State and integration").
+    mom: Momentum,
     /// Tables, holders (canonical) and a copy of the robot state (synced every step).
     world: World,
     bare: RobotInertia,
@@ -297,6 +317,7 @@ impl PlantSim {
             period_ns: rig.period_ns(),
             tick: 0,
             robot,
+            mom: Momentum::ZERO,
             world,
             latch: [None; 2],
             valves: [Valve::CLOSED; NOZZLES],
@@ -349,23 +370,39 @@ impl PlantSim {
     /// Then the tick counter advances by one. On error the state is the one at the start
     /// of the failing physics step.
     pub fn step(&mut self, valves: &ValveCommand, servos: &ServoCommand) -> Result<(), SimError> {
+        self.step_observed(valves, servos, |_| {})
+    }
+
+    /// [`step`](Self::step), calling `observe` after every physics step (after its
+    /// events) with the state then: the ground truth at the physics rate. The observer
+    /// sees the simulation read-only; nothing is computed for it unless it asks (a
+    /// no-op observer costs nothing). See [`PhysicsStep`].
+    pub fn step_observed<F>(
+        &mut self,
+        valves: &ValveCommand,
+        servos: &ServoCommand,
+        mut observe: F,
+    ) -> Result<(), SimError>
+    where
+        F: FnMut(&PhysicsStep<'_>),
+    {
         let t0 = self.time();
         let period = self.period_s();
         self.apply_servo_command(servos, t0);
         self.apply_tool_commands(servos, t0);
         self.apply_valve_command(valves, t0, period);
-        if self.n_int_stale {
-            self.n_int = self.servo_substeps();
-            self.n_int_stale = false;
-        }
+        // The fast mode depends on the posture: its substeps are chosen every period.
+        self.n_int = self.servo_substeps();
+        self.n_int_stale = false;
         let mut impulse = [DVec2::ZERO; 2];
         for n in 0..self.substeps {
             let ta = t0 + n as f64 * self.h;
             let tb = t0 + (n + 1) as f64 * self.h;
-            let f = self.physics_step(ta, tb)?;
+            let thrust = self.physics_step(ta, tb)?;
             for k in 0..2 {
-                impulse[k] += f[k] * self.h;
+                impulse[k] += thrust[k].linear;
             }
+            observe(&PhysicsStep::new(self, n, tb, tb - ta, thrust));
             if self.n_int_stale {
                 self.n_int = self.servo_substeps();
                 self.n_int_stale = false;
@@ -384,16 +421,19 @@ impl PlantSim {
         Ok(())
     }
 
-    /// One physics step from `ta` to `tb`; returns each thruster's average force in F.
-    fn physics_step(&mut self, ta: f64, tb: f64) -> Result<[DVec2; 2], SimError> {
+    /// One physics step from `ta` to `tb`; returns each thruster's impulse over it (in F,
+    /// and its moment about the origin of F), exactly what it added to the momentum.
+    fn physics_step(&mut self, ta: f64, tb: f64) -> Result<[Momentum; 2], SimError> {
         let h = tb - ta;
         let robot_model = &self.model.robot;
         let mut ext = [ExternalForce::default(); 2 + NB];
         let mut n_ext = 0;
+        let mut thruster_at = [None; 2];
         let f0 = self.thruster_forces(ta, tb);
         for (k, th) in robot_model.thrusters().iter().enumerate() {
             if f0[k] != DVec2::ZERO {
                 ext[n_ext] = ExternalForce::base_fixed(th.position, f0[k]);
+                thruster_at[k] = Some(n_ext);
                 n_ext += 1;
             }
         }
@@ -406,40 +446,31 @@ impl PlantSim {
             }
         }
         self.servo.advance(tb, h);
-        let th_a = self.robot.base.theta;
-        let om_a = self.robot.base_vel[2];
-        let hi = h / self.n_int as f64;
         let servo = &self.servo;
-        let mut s = self.robot;
-        for i in 0..self.n_int {
-            let off = i as f64 * hi;
-            s = rk4_step_damped(
-                robot_model,
-                &self.ri,
-                &s,
-                off,
-                hi,
-                &ext[..n_ext],
-                self.cfg.drag,
-                |tau, st| servo.torque(tau, st),
-            )
+        let form = MomentumForm {
+            robot: robot_model,
+            inertia: &self.ri,
+            ext: &ext[..n_ext],
+            damping: self.cfg.drag,
+        };
+        let start = MomentumState {
+            robot: self.robot,
+            momentum: self.mom,
+        };
+        let mut imp = [Momentum::ZERO; 2 + NB];
+        let end = form
+            .rk4(&start, 0.0, h, self.n_int, &mut imp[..n_ext], |tau, st| {
+                servo.torque(tau, st)
+            })
             .map_err(|e| SimError::Dynamics { t: ta, source: e })?;
-        }
-        self.robot = s;
-        let th_b = s.base.theta;
-        // Simpson's rule for the F-frame force of a body-fixed thrust over the step, with
-        // the base angle at mid-step from the cubic Hermite through both ends' angles and
-        // rates (error O(h^4); the plain mean of the ends would be O(h^2)).
-        let th_m = 0.5 * (th_a + th_b) + h * (om_a - s.base_vel[2]) / 8.0;
-        let mut f = [DVec2::ZERO; 2];
-        for k in 0..2 {
-            f[k] = (rotate(th_a, f0[k]) + 4.0 * rotate(th_m, f0[k]) + rotate(th_b, f0[k])) / 6.0;
-        }
+        self.robot = end.robot;
+        self.mom = end.momentum;
+        let thrust = thruster_at.map(|i| i.map_or(Momentum::ZERO, |i| imp[i]));
         self.integrate_tables(h);
         self.advance_tools(h);
         self.sync();
         self.latch_logic(tb);
-        Ok(f)
+        Ok(thrust)
     }
 
     /// Free tables: closed-form motion under the tilt force and the drag.
@@ -493,6 +524,13 @@ impl PlantSim {
         self.ri = ri;
         self.table_mp = tmp;
         self.n_int_stale = true;
+        self.resync_momentum();
+    }
+
+    /// The robot's momentum from its state: after anything that changed its inertia or
+    /// its rates impulsively (an event), never in between.
+    fn resync_momentum(&mut self) {
+        self.mom = robot_momentum(&self.model.robot, &self.ri, &self.robot);
     }
 
     /// Updates the world's robot copy and the latched tables' poses and twists.
