@@ -243,12 +243,35 @@ struct Kin {
     beta: [DVec2; NB],
     /// `(cos, sin)` of each body frame's absolute angle.
     rot: [DVec2; NB],
+    /// Each body frame's absolute angle (rad, unwrapped).
+    phi: [f64; NB],
     /// Base origin to each arm's shoulder.
     shoulder: [DVec2; 2],
     /// Joint `j` to joint `j + 1` (the length of link `j + 1` along its frame's X).
     seg: [DVec2; NJ],
     /// Each link's frame origin (its joint) to its centre of mass (unused for the base).
     rc: [DVec2; NB],
+}
+
+/// Body angles and their `(cos, sin)` that [`Kin::positions_near`] turns from.
+#[derive(Debug, Clone, Copy)]
+struct Angles {
+    phi: [f64; NB],
+    rot: [DVec2; NB],
+}
+
+/// The largest angle [`small_rotation`] turns by (rad).
+const NEAR: f64 = 0.1;
+
+/// `(cos d, sin d)` for `|d| <= NEAR` by their Taylor polynomials to `d^8` and `d^9`: the
+/// first terms left out are below 3e-17 there (under half an ulp of 1).
+#[inline]
+fn small_rotation(d: f64) -> DVec2 {
+    let d2 = d * d;
+    let c = 1.0 - d2 * (0.5 - d2 * (1.0 / 24.0 - d2 * (1.0 / 720.0 - d2 / 40_320.0)));
+    let s =
+        d * (1.0 - d2 * (1.0 / 6.0 - d2 * (1.0 / 120.0 - d2 * (1.0 / 5040.0 - d2 / 362_880.0))));
+    DVec2::new(c, s)
 }
 
 #[inline]
@@ -266,17 +289,42 @@ impl Kin {
     /// The geometry at base angle `th` and joint angles `q` (what the mass matrix and the
     /// external forces need); `beta` is zero until [`Kin::set_rates`].
     fn positions(robot: &RobotModel, inertia: &RobotInertia, th: f64, q: &[f64; NJ]) -> Self {
-        let (s0, c0) = th.sin_cos();
+        Self::positions_near(robot, inertia, th, q, None)
+    }
+
+    /// [`Kin::positions`]; with `near`, every body angle within [`NEAR`] of its angle in
+    /// `near` is turned from there by a Taylor polynomial of the difference (exact to
+    /// rounding at that size) instead of a `sin_cos`: the stages of an RK4 step are that
+    /// close to its start, and the seven `sin_cos` of a stage are a quarter of its cost.
+    fn positions_near(
+        robot: &RobotModel,
+        inertia: &RobotInertia,
+        th: f64,
+        q: &[f64; NJ],
+        near: Option<&Angles>,
+    ) -> Self {
+        let unit = |b: usize, phi: f64| -> DVec2 {
+            if let Some(a) = near {
+                let d = phi - a.phi[b];
+                if d.abs() <= NEAR {
+                    return rot_cs(a.rot[b], small_rotation(d));
+                }
+            }
+            let (sn, cs) = phi.sin_cos();
+            DVec2::new(cs, sn)
+        };
         let mut k = Kin {
             c: [DVec2::ZERO; NB],
             joint: [DVec2::ZERO; NJ],
             beta: [DVec2::ZERO; NB],
             rot: [DVec2::ZERO; NB],
+            phi: [0.0; NB],
             shoulder: [DVec2::ZERO; 2],
             seg: [DVec2::ZERO; NJ],
             rc: [DVec2::ZERO; NB],
         };
-        k.rot[0] = DVec2::new(c0, s0);
+        k.phi[0] = th;
+        k.rot[0] = unit(0, th);
         k.c[0] = rot_cs(k.rot[0], inertia.bodies[0].com);
         for arm in ArmId::BOTH {
             let m = robot.arm(arm);
@@ -288,8 +336,8 @@ impl Kin {
                 let j = j0 + i;
                 let b = j + 1;
                 phi += q[j];
-                let (sn, cs) = phi.sin_cos();
-                let u = DVec2::new(cs, sn);
+                let u = unit(b, phi);
+                k.phi[b] = phi;
                 k.rot[b] = u;
                 k.joint[j] = p;
                 let rc = rot_cs(u, inertia.bodies[b].com);
@@ -301,6 +349,14 @@ impl Kin {
             }
         }
         k
+    }
+
+    /// The body angles and their `(cos, sin)`, for [`Kin::positions_near`].
+    fn angles(&self) -> Angles {
+        Angles {
+            phi: self.phi,
+            rot: self.rot,
+        }
     }
 
     /// The velocity-product accelerations for base rate `w0` and joint rates `qd`: every

@@ -58,7 +58,7 @@ use float_shared::model::RobotModel;
 use glam::DVec2;
 
 use super::arrow::{inv3_spd, mulv3, Arrow};
-use super::{rot_cs, Axes, DynError, ExternalForce, Kin, RobotDynState};
+use super::{rot_cs, Angles, Axes, DynError, ExternalForce, Kin, RobotDynState};
 
 /// A linear momentum (kg m/s) and an angular momentum about the origin of F
 /// (kg m^2/s); or an impulse (N s) and its moment about the origin of F (N m s).
@@ -244,18 +244,20 @@ impl<'a> MomentumForm<'a> {
     /// One stage: the base rates from the momentum map, then the joint accelerations and
     /// the rate of change of the momentum; each external force's linear and angular rate
     /// (its force and its moment about the origin of F) goes to `wrench` if it is not
-    /// empty.
+    /// empty. With `near`, the body angles are turned from there (the step's first
+    /// stage's, which are returned).
     fn eval<F>(
         &self,
         y: &Y,
         t: f64,
+        near: Option<&Angles>,
         tau_of: &mut F,
         wrench: &mut [Momentum],
-    ) -> Result<Dy, DynError>
+    ) -> Result<(Dy, Angles), DynError>
     where
         F: FnMut(f64, &RobotDynState) -> [f64; NJ],
     {
-        let mut k = Kin::positions(self.robot, self.inertia, y.base.theta, &y.q);
+        let mut k = Kin::positions_near(self.robot, self.inertia, y.base.theta, &y.q, near);
         let m = k.arrow(self.inertia);
         let vb = map(&m, y.base.p, &y.qd, &y.mom).ok_or(DynError::NotPositiveDefinite)?;
         k.set_rates(vb[2], &y.qd);
@@ -296,12 +298,13 @@ impl<'a> MomentumForm<'a> {
             rhs[3 + j] += tau[j];
         }
         let a = m.solve(&rhs).ok_or(DynError::NotPositiveDefinite)?;
-        Ok(Dy {
+        let dy = Dy {
             vb,
             qd: y.qd,
             qdd: std::array::from_fn(|j| a[3 + j] - d * y.qd[j]),
             dmom,
-        })
+        };
+        Ok((dy, k.angles()))
     }
 
     /// `n` classical RK4 steps of `h / n` from time `t`, with joint torques from the
@@ -340,30 +343,34 @@ impl<'a> MomentumForm<'a> {
         };
         let mut buf = [Momentum::ZERO; MAX_TRACKED];
         // One stage of weight `wk`: its wrenches go straight into the impulses.
-        let mut stage = |y: &Y, tt: f64, wk: f64| -> Result<Dy, DynError> {
-            let d = self.eval(y, tt, &mut tau_of, &mut buf[..nw])?;
+        let mut stage = |y: &Y, tt: f64, wk: f64, near: Option<&Angles>| {
+            let d = self.eval(y, tt, near, &mut tau_of, &mut buf[..nw])?;
             for (imp, w) in impulses.iter_mut().zip(&buf[..nw]) {
                 *imp = imp.add_scaled(*w, wk * hi);
             }
-            Ok(d)
+            Ok::<_, DynError>(d)
         };
+        let mut start = None;
         for i in 0..n {
             let t0 = t + i as f64 * hi;
-            let d1 = stage(&y, t0, 1.0 / 6.0)?;
-            let d2 = stage(&y.plus(&d1, 0.5 * hi), t0 + 0.5 * hi, 1.0 / 3.0)?;
-            let d3 = stage(&y.plus(&d2, 0.5 * hi), t0 + 0.5 * hi, 1.0 / 3.0)?;
-            let d4 = stage(&y.plus(&d3, hi), t0 + hi, 1.0 / 6.0)?;
+            let (d1, a) = stage(&y, t0, 1.0 / 6.0, None)?;
+            let near = Some(&a);
+            let (d2, _) = stage(&y.plus(&d1, 0.5 * hi), t0 + 0.5 * hi, 1.0 / 3.0, near)?;
+            let (d3, _) = stage(&y.plus(&d2, 0.5 * hi), t0 + 0.5 * hi, 1.0 / 3.0, near)?;
+            let (d4, _) = stage(&y.plus(&d3, hi), t0 + hi, 1.0 / 6.0, near)?;
             y = y.plus(&Dy::rk4_mean(&d1, &d2, &d3, &d4), hi);
+            start = Some(a);
         }
-        let mut robot = RobotDynState {
-            base: y.base,
-            base_vel: [0.0; 3],
-            q: y.q,
-            qd: y.qd,
-        };
-        robot.base_vel = base_rates_from_momentum(self.robot, self.inertia, &robot, &y.mom)?;
+        let k = Kin::positions_near(self.robot, self.inertia, y.base.theta, &y.q, start.as_ref());
+        let vb = map(&k.arrow(self.inertia), y.base.p, &y.qd, &y.mom)
+            .ok_or(DynError::NotPositiveDefinite)?;
         let out = MomentumState {
-            robot,
+            robot: RobotDynState {
+                base: y.base,
+                base_vel: vb,
+                q: y.q,
+                qd: y.qd,
+            },
             momentum: y.mom,
         };
         if !(out.robot.is_finite() && out.momentum.is_finite()) {
