@@ -5,6 +5,7 @@
 
 use float_shared::geom::perp;
 use float_shared::kinematics::RobotInertia;
+use glam::DVec2;
 
 use super::{Kin, MassMatrix, NDOF};
 
@@ -18,46 +19,55 @@ pub(super) struct Arrow {
 }
 
 impl Kin {
-    /// The mass matrix `sum_b m_b J_b^T J_b + I_b w_b w_b^T` in blocks, from the columns
-    /// of `J_b` (`e_x`, `e_y`, `perp(c_b - p0)`, `perp(c_b - p_j)` for the joints `j` that
-    /// move `b`).
+    /// The mass matrix `sum_b m_b J_b^T J_b + I_b w_b w_b^T` in blocks, by composite
+    /// bodies (the planar composite-rigid-body algorithm). With the columns of `J_b`
+    /// (`e_x`, `e_y`, `perp(c_b - p0)` and `perp(c_b - p_j)` for the joints `j` that move
+    /// `b`), and for the links beyond joint `k` their mass `M_k`, first moment
+    /// `F_k = sum m (c - p_k)` and second moment `G_k = sum m |c - p_k|^2 + I` about
+    /// joint `k`: `M[k][k] = G_k`, `M[l][k] = G_k + (p_k - p_l) . F_k` (`l` before `k`),
+    /// `M[k][x, y] = perp(F_k)`, `M[k][theta0] = G_k + p_k . F_k`; the base block from the
+    /// whole robot's moments about the base origin. Each composite is moved from joint
+    /// `k + 1` to joint `k` by the parallel-axis rule, so no large terms cancel.
+    // The indices are the matrix's: `l` and `k` address rows and columns alike.
+    #[allow(clippy::needless_range_loop)]
     pub(super) fn arrow(&self, inertia: &RobotInertia) -> Arrow {
         let mut a = Arrow::default();
-        for b in 0..self.c.len() {
-            let mp = &inertia.bodies[b];
-            let (mb, cb) = (mp.mass, self.c[b]);
-            let pc = perp(cb);
-            a.bb[0][0] += mb;
-            a.bb[1][1] += mb;
-            a.bb[0][2] += mb * pc.x;
-            a.bb[1][2] += mb * pc.y;
-            a.bb[2][2] += mb * cb.length_squared() + mp.inertia;
-        }
+        let base = &inertia.bodies[0];
+        let mut mass = base.mass;
+        let mut first = self.c[0] * base.mass;
+        let mut second = base.mass * self.c[0].length_squared() + base.inertia;
         for arm in 0..2 {
             let (ab, aa) = (&mut a.ab[arm], &mut a.aa[arm]);
-            for i in 0..3 {
-                let b = 1 + 3 * arm + i;
-                let mp = &inertia.bodies[b];
-                let (mb, ib, cb) = (mp.mass, mp.inertia, self.c[b]);
-                let pc = perp(cb);
-                let d: [_; 3] = std::array::from_fn(|k| perp(cb - self.joint[3 * arm + k]));
-                for k in 0..=i {
-                    ab[k][0] += mb * d[k].x;
-                    ab[k][1] += mb * d[k].y;
-                    ab[k][2] += mb * pc.dot(d[k]) + ib;
-                    for l in 0..=k {
-                        aa[l][k] += mb * d[l].dot(d[k]) + ib;
-                    }
+            let j0 = 3 * arm;
+            let (mut mk, mut fk, mut gk) = (0.0, DVec2::ZERO, 0.0);
+            for k in (0..3).rev() {
+                let pk = self.joint[j0 + k];
+                if k < 2 {
+                    let d = self.joint[j0 + k + 1] - pk;
+                    gk += 2.0 * d.dot(fk) + mk * d.length_squared();
+                    fk += d * mk;
                 }
-            }
-            for k in 0..3 {
+                let mp = &inertia.bodies[j0 + k + 1];
+                let r = self.rc[j0 + k + 1];
+                mk += mp.mass;
+                fk += r * mp.mass;
+                gk += mp.mass * r.length_squared() + mp.inertia;
+                let pf = perp(fk);
+                ab[k] = [pf.x, pf.y, gk + pk.dot(fk)];
+                aa[k][k] = gk;
                 for l in 0..k {
-                    aa[k][l] = aa[l][k];
+                    let v = gk + (pk - self.joint[j0 + l]).dot(fk);
+                    aa[l][k] = v;
+                    aa[k][l] = v;
                 }
             }
+            let p0 = self.joint[j0];
+            second += gk + 2.0 * p0.dot(fk) + mk * p0.length_squared();
+            first += fk + p0 * mk;
+            mass += mk;
         }
-        a.bb[2][0] = a.bb[0][2];
-        a.bb[2][1] = a.bb[1][2];
+        let pf = perp(first);
+        a.bb = [[mass, 0.0, pf.x], [0.0, mass, pf.y], [pf.x, pf.y, second]];
         a
     }
 }
