@@ -15,7 +15,6 @@ use float_shared::model::{ArmId, RobotModel};
 use float_shared::rig::RigConfig;
 use float_shared::scenario::Scenario;
 use float_shared::wire::{ServoCommand, Truth, ValveCommand};
-use float_shared::world::World;
 use glam::DVec2;
 
 fn rig() -> RigConfig {
@@ -418,14 +417,14 @@ fn momentum_changes_by_exactly_the_thrust_impulse_at_the_physics_rate() {
         sp = sp.max(s_p);
         sl = sl.max(s_l);
         total += ji;
-        for k in 0..2 {
+        for (th_k, imp_k) in r.thrusters().iter().zip(imp) {
             let point = |t: &Truth| {
                 let th = t.bodies[0][4];
                 let origin = DVec2::new(t.bodies[0][2], t.bodies[0][3]) - rotate(th, r.base.com);
-                origin + rotate(th, r.thrusters()[k].position)
+                origin + rotate(th, th_k.position)
             };
             let mid = 0.5 * (point(a) + point(b));
-            e_mid = e_mid.max((imp[k].angular - cross(mid, imp[k].linear)).abs());
+            e_mid = e_mid.max((imp_k.angular - cross(mid, imp_k.linear)).abs());
         }
         // A force fixed in the base turning by `dth` over the step: its impulse is the
         // full one times `sinc(dth / 2)`.

@@ -26,6 +26,17 @@ use crate::dynamics::{mass_matrix, RobotDynState};
 /// [`crate::dynamics::MomentumForm`]); the joint path does.
 pub const FAST_MODE_STEP: f64 = 1.0;
 
+/// The largest `h |s|` of one RK4 step for the servos' fastest mode while it carries no
+/// transient: the physics steps after the [`EXCITED_STEPS`] that follow a disturbance
+/// (a kink of a servo reference, a change of thrust, an event). What is left of the
+/// transient by then is `exp(-EXCITED_STEPS h |s|)` of it (below 1e-3 at the default
+/// gains) and the mode only follows the slow motion, which RK4 does at any stable step.
+pub const QUIET_MODE_STEP: f64 = 2.0;
+
+/// Physics steps integrated with [`FAST_MODE_STEP`] after a disturbance of the fast
+/// servo mode.
+pub const EXCITED_STEPS: u32 = 2;
+
 /// Pending thrust intervals kept per valve (the delays span at most a few periods).
 const VALVE_INTERVALS: usize = 16;
 
@@ -152,16 +163,22 @@ impl Servos {
         })
     }
 
-    /// Moves the reference on to time `tb`, a physics step `h` after the last.
-    pub(super) fn advance(&mut self, tb: f64, h: f64) {
+    /// Moves the reference on to time `tb`, a physics step `h` after the last. Returns
+    /// whether its rate changed from the last step's (beyond 1e-9 of `max_rate`): a kink
+    /// of the reference, which starts a transient of the fast servo mode.
+    pub(super) fn advance(&mut self, tb: f64, h: f64) -> bool {
         let lim = self.max_rate * h;
+        let mut kink = false;
         for j in 0..NJ {
             let goal = self.target[j] + self.rate[j] * (tb - self.t_cmd);
             let d = (goal - self.q_ref[j]).clamp(-lim, lim);
             self.q_ref0[j] = self.q_ref[j];
-            self.qd_ref[j] = d / h;
+            let rate = d / h;
+            kink |= (rate - self.qd_ref[j]).abs() > 1e-9 * self.max_rate;
+            self.qd_ref[j] = rate;
             self.q_ref[j] += d;
         }
+        kink
     }
 }
 
@@ -263,18 +280,20 @@ impl PlantSim {
         }
     }
 
-    /// RK4 steps per physics step for the stiffest servo mode at the current posture.
+    /// RK4 steps per physics step for the stiffest servo mode at the current posture:
+    /// `(accurate, quiet)`.
     ///
     /// With the base free, the joints' effective inertia is `(M^-1)_qq^-1` (the Schur
     /// complement); the servo's stiffness and damping are `kp I` and `kd I`, so each mode
     /// with eigenvalue `mu` of `(M^-1)_qq` has `s^2 + kd mu s + kp mu = 0`. The largest
-    /// `mu` (power iteration, 5 % margin) gives the fastest root;
-    /// `n = ceil(h |s| / FAST_MODE_STEP)`: chosen for the accuracy of that mode, not only
-    /// for RK4's stability (see [`FAST_MODE_STEP`]).
-    pub(super) fn servo_substeps(&self) -> usize {
+    /// `mu` (power iteration, 5 % margin) gives the fastest root `s`. While the mode
+    /// carries a transient, `n = ceil(h |s| / FAST_MODE_STEP)` keeps it accurate (see
+    /// [`FAST_MODE_STEP`]); while it is quiet, `ceil(h |s| / QUIET_MODE_STEP)` keeps it
+    /// stable.
+    pub(super) fn servo_substeps(&self) -> (usize, usize) {
         let m = mass_matrix(&self.model.robot, &self.ri, &self.robot);
         let Some(ch) = Cholesky::new(m) else {
-            return 1;
+            return (1, 1);
         };
         let inv = ch.inverse();
         let b: SMatrix<f64, NJ, NJ> = inv.fixed_view::<NJ, NJ>(3, 3).into_owned();
@@ -284,7 +303,7 @@ impl PlantSim {
             let w = b * v;
             let n = w.norm();
             if n <= 0.0 || !n.is_finite() {
-                return 1;
+                return (1, 1);
             }
             mu = v.dot(&w) / v.dot(&v);
             v = w / n;
@@ -296,8 +315,10 @@ impl PlantSim {
         } else {
             c.sqrt()
         };
-        ((self.h * s / FAST_MODE_STEP).ceil() as usize)
-            .clamp(self.n_int_min, MAX_INTEGRATION_SUBSTEPS)
+        let n = |z: f64| {
+            ((self.h * s / z).ceil() as usize).clamp(self.n_int_min, MAX_INTEGRATION_SUBSTEPS)
+        };
+        (n(FAST_MODE_STEP), n(QUIET_MODE_STEP))
     }
 
     /// Valve-seconds open over the last tick, summed over the eight nozzles (0: every
@@ -326,16 +347,22 @@ impl PlantSim {
         self.prismatic_pos
     }
 
-    /// RK4 steps per physics step in use (1 unless the servo gains are stiff for the
-    /// current inertia; see the module documentation).
+    /// RK4 steps per physics step while the fast servo mode carries a transient (1
+    /// unless the servo gains are stiff for the current inertia; see "State and
+    /// integration" in the module documentation).
     pub fn integration_substeps(&self) -> usize {
         self.n_int
+    }
+
+    /// RK4 steps per physics step while the fast servo mode is quiet (no transient).
+    pub fn quiet_integration_substeps(&self) -> usize {
+        self.n_quiet
     }
 
     /// Sets the fewest RK4 steps per physics step (default 1; more for accuracy studies).
     pub fn set_min_integration_substeps(&mut self, n: usize) {
         self.n_int_min = n.clamp(1, MAX_INTEGRATION_SUBSTEPS);
-        self.n_int = self.servo_substeps();
+        (self.n_int, self.n_quiet) = self.servo_substeps();
     }
 
     /// Servo commands ignored for non-finite values.

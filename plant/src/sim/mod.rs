@@ -22,13 +22,20 @@
 //!   in closed form (exact: without drag and tilt their momentum is constant).
 //! - One control period ([`PlantSim::step`]) is `rig.substeps()` physics steps of
 //!   `h = 1 / physics_rate_hz`. Each physics step is integrated with `n` RK4 steps of
-//!   `h / n`, `n` chosen every period for the ACCURACY of the stiffest servo mode `s`:
-//!   `h |s| / n <= FAST_MODE_STEP` (= 1, where RK4 follows `exp(s t)` to 2 % per step;
-//!   the former rule, `<= 2`, asked only for stability and integrated the mode at
-//!   1.3-1.9, 10-25 % off per step; see [`FAST_MODE_STEP`] and
-//!   [`PlantSim::integration_substeps`]). With the default gains and bare arms the
-//!   fastest root is 3000-4500 1/s (the 0.5 kg link 3 on `kd = 4`): `n = 3` to 5 at
-//!   1 kHz; with a table on link 3, `n = 1`.
+//!   `h / n`, chosen every period from the stiffest servo mode `s` (with the default
+//!   gains and bare arms 3000-4500 1/s: the 0.5 kg link 3 on `kd = 4`; the other modes
+//!   are 20 times slower) for its ACCURACY, not only its stability. The mode is
+//!   disturbed by a kink of a servo reference (a new command's rate, every period; the
+//!   rate limit; a hold), a change of thrust, or an event; for [`EXCITED_STEPS`] physics
+//!   steps after that its transient is integrated with `h |s| / n <= FAST_MODE_STEP`
+//!   (= 1, where RK4 follows `exp(s t)` to 2 % per step and the transient to 0.7 % of
+//!   its amplitude; the former rule asked only for stability and integrated it at
+//!   1.3-1.9, 10-25 % off per step). By then the transient has decayed by
+//!   `exp(-2 h |s|)` (below 1e-3), and the quiet mode, which only follows the slow
+//!   motion, is integrated at `h |s| / n <= QUIET_MODE_STEP` (= 2, stable). At 1 kHz and
+//!   the default gains: `n = 4` then 2 (bare arms), 1 with a table on link 3. See
+//!   [`FAST_MODE_STEP`], [`PlantSim::integration_substeps`] and
+//!   [`PlantSim::quiet_integration_substeps`].
 //! - [`PlantSim::step_observed`] shows the state after every physics step
 //!   ([`PhysicsStep`]: the ground truth at the physics rate, with each thruster's
 //!   impulse over the step, which is exactly what it added to the momentum).
@@ -129,7 +136,7 @@ mod frames;
 mod latch;
 mod observe;
 
-pub use actuators::FAST_MODE_STEP;
+pub use actuators::{EXCITED_STEPS, FAST_MODE_STEP, QUIET_MODE_STEP};
 pub use latch::{EventBodies, Latch, LatchTarget, PlantEvent, PlantEventKind};
 pub use observe::PhysicsStep;
 
@@ -215,9 +222,17 @@ pub struct PlantSim {
     /// Physics steps until the reported state follows the command.
     grip_pending: [u32; 2],
     grip_steps: u32,
+    /// RK4 steps per physics step while the fast servo mode carries a transient, and
+    /// while it is quiet.
     n_int: usize,
+    n_quiet: usize,
     n_int_min: usize,
     n_int_stale: bool,
+    /// Physics steps still to be integrated with `n_int` (after a disturbance).
+    excited: u32,
+    /// Each thruster's force in F0 over the last physics step (a change disturbs the
+    /// fast mode).
+    last_thrust: [DVec2; 2],
     thrust: [[f64; 2]; 2],
     /// Valve-seconds open over the last tick (sum over the nozzles).
     open_s: f64,
@@ -329,8 +344,11 @@ impl PlantSim {
             grip_pending: [0; 2],
             grip_steps: ((GRIPPER_DELAY_S / h).round() as u32).max(1),
             n_int: 1,
+            n_quiet: 1,
             n_int_min: 1,
             n_int_stale: true,
+            excited: EXCITED_STEPS,
+            last_thrust: [DVec2::ZERO; 2],
             thrust: [[0.0; 2]; 2],
             open_s: 0.0,
             faults: rig.faults.clone(),
@@ -360,7 +378,7 @@ impl PlantSim {
                 )));
             }
         }
-        sim.n_int = sim.servo_substeps();
+        (sim.n_int, sim.n_quiet) = sim.servo_substeps();
         sim.n_int_stale = false;
         Ok(sim)
     }
@@ -391,8 +409,12 @@ impl PlantSim {
         self.apply_servo_command(servos, t0);
         self.apply_tool_commands(servos, t0);
         self.apply_valve_command(valves, t0, period);
-        // The fast mode depends on the posture: its substeps are chosen every period.
-        self.n_int = self.servo_substeps();
+        // The fast mode depends on the posture: its substeps are chosen every period. A
+        // join at the period start (an event) disturbs it.
+        if self.n_int_stale {
+            self.excited = EXCITED_STEPS;
+        }
+        (self.n_int, self.n_quiet) = self.servo_substeps();
         self.n_int_stale = false;
         let mut impulse = [DVec2::ZERO; 2];
         for n in 0..self.substeps {
@@ -404,8 +426,10 @@ impl PlantSim {
             }
             observe(&PhysicsStep::new(self, n, tb, tb - ta, thrust));
             if self.n_int_stale {
-                self.n_int = self.servo_substeps();
+                // An event changed the inertia or the rates: a disturbance.
+                (self.n_int, self.n_quiet) = self.servo_substeps();
                 self.n_int_stale = false;
+                self.excited = EXCITED_STEPS;
             }
         }
         for (out, i) in self.thrust.iter_mut().zip(impulse) {
@@ -445,7 +469,17 @@ impl PlantSim {
                 n_ext += 1;
             }
         }
-        self.servo.advance(tb, h);
+        let kink = self.servo.advance(tb, h);
+        if kink || f0 != self.last_thrust {
+            self.excited = EXCITED_STEPS;
+        }
+        self.last_thrust = f0;
+        let n = if self.excited > 0 {
+            self.excited -= 1;
+            self.n_int
+        } else {
+            self.n_quiet
+        };
         let servo = &self.servo;
         let form = MomentumForm {
             robot: robot_model,
@@ -459,7 +493,7 @@ impl PlantSim {
         };
         let mut imp = [Momentum::ZERO; 2 + NB];
         let end = form
-            .rk4(&start, 0.0, h, self.n_int, &mut imp[..n_ext], |tau, st| {
+            .rk4(&start, 0.0, h, n, &mut imp[..n_ext], |tau, st| {
                 servo.torque(tau, st)
             })
             .map_err(|e| SimError::Dynamics { t: ta, source: e })?;
