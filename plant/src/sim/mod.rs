@@ -4,21 +4,41 @@
 //!
 //! # State and integration
 //!
-//! - **Robot**: the 9-DOF forward dynamics of [`crate::dynamics`] (base origin, base
-//!   angle, six joints), RK4. Parts held by a gripper, and a table latched to it, are
+//! - **Robot**: the 9-DOF equations of motion of [`crate::dynamics`] (base origin, base
+//!   angle, six joints) in momentum form ([`crate::dynamics::MomentumForm`]): the state
+//!   is the coordinates, the joint rates and the robot's total linear and angular
+//!   momentum; the base rates follow from the momentum map at every RK4 stage. The
+//!   momentum changes only by the impulses of the external forces (thrust, tilt), the
+//!   drag, and the events' impulsive maps below; with none of them it keeps its bits,
+//!   so the plant conserves momentum to rounding in free motion whatever the servo
+//!   stiffness and the step. Parts held by a gripper, and a table latched to it, are
 //!   lumped into that arm's link 3 (parallel-axis sums, as
 //!   `float_shared::world::World::robot_inertia` does for parts), which keeps the tree
-//!   dynamics exact: a docked table is just a heavier link 3.
+//!   dynamics exact: a docked table is just a heavier link 3. After an event (capture,
+//!   pickup, release, unlatch, join) the momentum is taken again from the new state: the
+//!   events conserve the total momentum, they move it between the robot and a table.
 //! - **Free tables**: rigid bodies of 3 DOF whose mass properties include the workpieces
 //!   in their slots; their motion under the uniform tilt force and the drag is integrated
-//!   in closed form.
+//!   in closed form (exact: without drag and tilt their momentum is constant).
 //! - One control period ([`PlantSim::step`]) is `rig.substeps()` physics steps of
 //!   `h = 1 / physics_rate_hz`. Each physics step is integrated with `n` RK4 steps of
-//!   `h / n`, `n >= 1` chosen each period so that the stiffest servo mode stays well
-//!   inside RK4's stability region (`|h s| <= 2` for its roots `s`, see
-//!   [`PlantSim::integration_substeps`]). With the default gains and bare arms the fastest
-//!   root is 3000-4500 1/s (the 0.5 kg link 3 on `kd = 4`): `n = 2` or 3 at 1 kHz; with a
-//!   table on link 3, `n = 1`.
+//!   `h / n`, chosen every period from the stiffest servo mode `s` (with the default
+//!   gains and bare arms 3000-4500 1/s: the 0.5 kg link 3 on `kd = 4`; the other modes
+//!   are 20 times slower) for its ACCURACY, not only its stability. The mode is
+//!   disturbed by a kink of a servo reference (a new command's rate, every period; the
+//!   rate limit; a hold), a change of thrust, or an event; for [`EXCITED_STEPS`] physics
+//!   steps after that its transient is integrated with `h |s| / n <= FAST_MODE_STEP`
+//!   (= 1, where RK4 follows `exp(s t)` to 2 % per step and the transient to 0.7 % of
+//!   its amplitude; the former rule asked only for stability and integrated it at
+//!   1.3-1.9, 10-25 % off per step). By then the transient has decayed by
+//!   `exp(-2 h |s|)` (below 1e-3), and the quiet mode, which only follows the slow
+//!   motion, is integrated at `h |s| / n <= QUIET_MODE_STEP` (= 2, stable). At 1 kHz and
+//!   the default gains: `n = 4` then 2 (bare arms), 1 with a table on link 3. See
+//!   [`FAST_MODE_STEP`], [`PlantSim::integration_substeps`] and
+//!   [`PlantSim::quiet_integration_substeps`].
+//! - [`PlantSim::step_observed`] shows the state after every physics step
+//!   ([`PhysicsStep`]: the ground truth at the physics rate, with each thruster's
+//!   impulse over the step, which is exactly what it added to the momentum).
 //!
 //! # Actuators
 //!
@@ -114,8 +134,11 @@
 mod actuators;
 mod frames;
 mod latch;
+mod observe;
 
+pub use actuators::{EXCITED_STEPS, FAST_MODE_STEP, QUIET_MODE_STEP};
 pub use latch::{EventBodies, Latch, LatchTarget, PlantEvent, PlantEventKind};
+pub use observe::PhysicsStep;
 
 use float_shared::geom::{rotate, Pose, Twist};
 use float_shared::kinematics::{body_frames, RobotInertia, NB, NJ};
@@ -127,7 +150,8 @@ use float_shared::world::{Owner, RobotState, TableState, World};
 use glam::DVec2;
 
 use crate::dynamics::{
-    forward_dynamics, rk4_step_damped, Axes, DynError, ExternalForce, RobotDynState,
+    forward_dynamics, robot_momentum, Axes, DynError, ExternalForce, Momentum, MomentumForm,
+    MomentumState, RobotDynState,
 };
 use crate::sensors::{NoiseRng, PsdSensor};
 use actuators::{Servos, Valve};
@@ -174,6 +198,9 @@ pub struct PlantSim {
     period_ns: u64,
     tick: u64,
     robot: RobotDynState,
+    /// The robot's total momentum (its lumped loads included): the state the base rates
+    /// follow from (see "State and integration").
+    mom: Momentum,
     /// Tables, holders (canonical) and a copy of the robot state (synced every step).
     world: World,
     bare: RobotInertia,
@@ -195,9 +222,17 @@ pub struct PlantSim {
     /// Physics steps until the reported state follows the command.
     grip_pending: [u32; 2],
     grip_steps: u32,
+    /// RK4 steps per physics step while the fast servo mode carries a transient, and
+    /// while it is quiet.
     n_int: usize,
+    n_quiet: usize,
     n_int_min: usize,
     n_int_stale: bool,
+    /// Physics steps still to be integrated with `n_int` (after a disturbance).
+    excited: u32,
+    /// Each thruster's force in F0 over the last physics step (a change disturbs the
+    /// fast mode).
+    last_thrust: [DVec2; 2],
     thrust: [[f64; 2]; 2],
     /// Valve-seconds open over the last tick (sum over the nozzles).
     open_s: f64,
@@ -297,6 +332,7 @@ impl PlantSim {
             period_ns: rig.period_ns(),
             tick: 0,
             robot,
+            mom: Momentum::ZERO,
             world,
             latch: [None; 2],
             valves: [Valve::CLOSED; NOZZLES],
@@ -308,8 +344,11 @@ impl PlantSim {
             grip_pending: [0; 2],
             grip_steps: ((GRIPPER_DELAY_S / h).round() as u32).max(1),
             n_int: 1,
+            n_quiet: 1,
             n_int_min: 1,
             n_int_stale: true,
+            excited: EXCITED_STEPS,
+            last_thrust: [DVec2::ZERO; 2],
             thrust: [[0.0; 2]; 2],
             open_s: 0.0,
             faults: rig.faults.clone(),
@@ -339,7 +378,7 @@ impl PlantSim {
                 )));
             }
         }
-        sim.n_int = sim.servo_substeps();
+        (sim.n_int, sim.n_quiet) = sim.servo_substeps();
         sim.n_int_stale = false;
         Ok(sim)
     }
@@ -349,26 +388,48 @@ impl PlantSim {
     /// Then the tick counter advances by one. On error the state is the one at the start
     /// of the failing physics step.
     pub fn step(&mut self, valves: &ValveCommand, servos: &ServoCommand) -> Result<(), SimError> {
+        self.step_observed(valves, servos, |_| {})
+    }
+
+    /// [`step`](Self::step), calling `observe` after every physics step (after its
+    /// events) with the state then: the ground truth at the physics rate. The observer
+    /// sees the simulation read-only; nothing is computed for it unless it asks (a
+    /// no-op observer costs nothing). See [`PhysicsStep`].
+    pub fn step_observed<F>(
+        &mut self,
+        valves: &ValveCommand,
+        servos: &ServoCommand,
+        mut observe: F,
+    ) -> Result<(), SimError>
+    where
+        F: FnMut(&PhysicsStep<'_>),
+    {
         let t0 = self.time();
         let period = self.period_s();
         self.apply_servo_command(servos, t0);
         self.apply_tool_commands(servos, t0);
         self.apply_valve_command(valves, t0, period);
+        // The fast mode depends on the posture: its substeps are chosen every period. A
+        // join at the period start (an event) disturbs it.
         if self.n_int_stale {
-            self.n_int = self.servo_substeps();
-            self.n_int_stale = false;
+            self.excited = EXCITED_STEPS;
         }
+        (self.n_int, self.n_quiet) = self.servo_substeps();
+        self.n_int_stale = false;
         let mut impulse = [DVec2::ZERO; 2];
         for n in 0..self.substeps {
             let ta = t0 + n as f64 * self.h;
             let tb = t0 + (n + 1) as f64 * self.h;
-            let f = self.physics_step(ta, tb)?;
+            let thrust = self.physics_step(ta, tb)?;
             for k in 0..2 {
-                impulse[k] += f[k] * self.h;
+                impulse[k] += thrust[k].linear;
             }
+            observe(&PhysicsStep::new(self, n, tb, tb - ta, thrust));
             if self.n_int_stale {
-                self.n_int = self.servo_substeps();
+                // An event changed the inertia or the rates: a disturbance.
+                (self.n_int, self.n_quiet) = self.servo_substeps();
                 self.n_int_stale = false;
+                self.excited = EXCITED_STEPS;
             }
         }
         for (out, i) in self.thrust.iter_mut().zip(impulse) {
@@ -384,16 +445,19 @@ impl PlantSim {
         Ok(())
     }
 
-    /// One physics step from `ta` to `tb`; returns each thruster's average force in F.
-    fn physics_step(&mut self, ta: f64, tb: f64) -> Result<[DVec2; 2], SimError> {
+    /// One physics step from `ta` to `tb`; returns each thruster's impulse over it (in F,
+    /// and its moment about the origin of F), exactly what it added to the momentum.
+    fn physics_step(&mut self, ta: f64, tb: f64) -> Result<[Momentum; 2], SimError> {
         let h = tb - ta;
         let robot_model = &self.model.robot;
         let mut ext = [ExternalForce::default(); 2 + NB];
         let mut n_ext = 0;
+        let mut thruster_at = [None; 2];
         let f0 = self.thruster_forces(ta, tb);
         for (k, th) in robot_model.thrusters().iter().enumerate() {
             if f0[k] != DVec2::ZERO {
                 ext[n_ext] = ExternalForce::base_fixed(th.position, f0[k]);
+                thruster_at[k] = Some(n_ext);
                 n_ext += 1;
             }
         }
@@ -405,41 +469,42 @@ impl PlantSim {
                 n_ext += 1;
             }
         }
-        self.servo.advance(tb, h);
-        let th_a = self.robot.base.theta;
-        let om_a = self.robot.base_vel[2];
-        let hi = h / self.n_int as f64;
+        let kink = self.servo.advance(tb, h);
+        if kink || f0 != self.last_thrust {
+            self.excited = EXCITED_STEPS;
+        }
+        self.last_thrust = f0;
+        let n = if self.excited > 0 {
+            self.excited -= 1;
+            self.n_int
+        } else {
+            self.n_quiet
+        };
         let servo = &self.servo;
-        let mut s = self.robot;
-        for i in 0..self.n_int {
-            let off = i as f64 * hi;
-            s = rk4_step_damped(
-                robot_model,
-                &self.ri,
-                &s,
-                off,
-                hi,
-                &ext[..n_ext],
-                self.cfg.drag,
-                |tau, st| servo.torque(tau, st),
-            )
+        let form = MomentumForm {
+            robot: robot_model,
+            inertia: &self.ri,
+            ext: &ext[..n_ext],
+            damping: self.cfg.drag,
+        };
+        let start = MomentumState {
+            robot: self.robot,
+            momentum: self.mom,
+        };
+        let mut imp = [Momentum::ZERO; 2 + NB];
+        let end = form
+            .rk4(&start, 0.0, h, n, &mut imp[..n_ext], |tau, st| {
+                servo.torque(tau, st)
+            })
             .map_err(|e| SimError::Dynamics { t: ta, source: e })?;
-        }
-        self.robot = s;
-        let th_b = s.base.theta;
-        // Simpson's rule for the F-frame force of a body-fixed thrust over the step, with
-        // the base angle at mid-step from the cubic Hermite through both ends' angles and
-        // rates (error O(h^4); the plain mean of the ends would be O(h^2)).
-        let th_m = 0.5 * (th_a + th_b) + h * (om_a - s.base_vel[2]) / 8.0;
-        let mut f = [DVec2::ZERO; 2];
-        for k in 0..2 {
-            f[k] = (rotate(th_a, f0[k]) + 4.0 * rotate(th_m, f0[k]) + rotate(th_b, f0[k])) / 6.0;
-        }
+        self.robot = end.robot;
+        self.mom = end.momentum;
+        let thrust = thruster_at.map(|i| i.map_or(Momentum::ZERO, |i| imp[i]));
         self.integrate_tables(h);
         self.advance_tools(h);
         self.sync();
         self.latch_logic(tb);
-        Ok(f)
+        Ok(thrust)
     }
 
     /// Free tables: closed-form motion under the tilt force and the drag.
@@ -493,6 +558,13 @@ impl PlantSim {
         self.ri = ri;
         self.table_mp = tmp;
         self.n_int_stale = true;
+        self.resync_momentum();
+    }
+
+    /// The robot's momentum from its state: after anything that changed its inertia or
+    /// its rates impulsively (an event), never in between.
+    fn resync_momentum(&mut self) {
+        self.mom = robot_momentum(&self.model.robot, &self.ri, &self.robot);
     }
 
     /// Updates the world's robot copy and the latched tables' poses and twists.
