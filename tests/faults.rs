@@ -8,7 +8,8 @@
 //! - SIGSTOP of a process for longer than its deadline (realtime clock), then SIGCONT;
 //! - PSD faults injected by the plant: one bulb lost for a second, all bulbs lost for a
 //!   second, an outlier burst;
-//! - SIGTERM of `float up`: the processes stop in order, the actuation last and safe;
+//! - SIGTERM of `float up`: the processes stop in order, the actuation last of the control
+//!   path and safe, then the recorder;
 //! - a corrupt replay log and a rig file with each kind of error: exit code 2 before any
 //!   process starts.
 //!
@@ -526,7 +527,14 @@ fn sigterm_of_float_up_stops_every_process_in_order_the_actuation_last_and_safe(
         .collect();
     assert_eq!(
         order,
-        ["supervisor", "estimator", "psd", "actuator", "plant"]
+        [
+            "supervisor",
+            "estimator",
+            "psd",
+            "actuator",
+            "plant",
+            "recorder"
+        ]
     );
     for p in order {
         let how = s["processes"][p]["exit"].as_str().unwrap();

@@ -42,7 +42,7 @@ fn the_l_assembly_closes_the_loop_through_all_processes() {
     assert!(dp < 0.005 && da < 1.0);
     // The latch captured each docking: its centering offsets are the real docking errors.
     let ev = std::fs::read_to_string(dir.join("plant_events.csv")).unwrap();
-    let captures: Vec<&str> = ev.lines().filter(|l| l.contains("Capture")).collect();
+    let captures: Vec<&str> = ev.lines().filter(|l| l.contains(",capture,")).collect();
     println!("captures:\n{}", captures.join("\n"));
     assert_eq!(
         captures.len(),

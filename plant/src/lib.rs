@@ -9,7 +9,6 @@
 #![warn(missing_docs)]
 
 pub mod dynamics;
-pub mod records;
 pub mod sensors;
 pub mod serve;
 pub mod sim;

@@ -5,17 +5,20 @@
 //! [`TickClock::actuation_deadline`], let the [`ActuationLatch`] choose what is applied
 //! (the driver's dead-man included), integrate the tick. It stops ticking when the
 //! supervisor's status says the scenario ended, so the record ends at the same tick in
-//! every run.
+//! every run. After the step it publishes what it applied and integrated
+//! ([`PlantTick`]) and its events; it writes no file: the recorder records. In lockstep it
+//! runs at most [`RECORDER_LAG`] ticks ahead of a recorder that publishes its progress
+//! (none: it does not wait).
 
 use std::time::{Duration, Instant};
 
 use float_shared::rig::hardware::{ActuationLatch, TickClock};
 use float_shared::rig::runner::{Cycle, Process};
 use float_shared::rig::sys::now_ns;
-use float_shared::wire::{topics, HealthState};
-use float_shared::world::body_names;
+use float_shared::rig::transport::Sub;
+use float_shared::rig::Clock;
+use float_shared::wire::{topics, HealthState, PlantTick, RecorderProgress, RECORDER_LAG};
 
-use crate::records::PlantRecords;
 use crate::PlantSim;
 
 /// Runs the plant `sim` behind the boundary until SIGTERM (or the scenario's end, then
@@ -27,10 +30,9 @@ pub fn serve(p: &mut Process, sim: &mut PlantSim) -> anyhow::Result<()> {
     let valves = p.node.subscriber(&topics::HW_VALVES)?;
     let servos = p.node.reader(&topics::HW_SERVOS)?;
     let status = p.node.reader(&topics::SUPERVISOR)?;
-    let mut rec = match &p.args.run_dir {
-        Some(d) => Some(PlantRecords::create(d, body_names(&p.scenario.model))?),
-        None => None,
-    };
+    let tick_pub = p.node.publisher(&topics::PLANT_TICK)?;
+    let events_pub = p.node.publisher(&topics::PLANT_EVENTS)?;
+    let mut recorder = RecorderGate::new(p)?;
     p.set_health(HealthState::Running, "ticking")?;
     let rig = &p.rig;
     let clock = TickClock::new(
@@ -51,6 +53,7 @@ pub fn serve(p: &mut Process, sim: &mut PlantSim) -> anyhow::Result<()> {
                     p.health.missed_deadlines += 1;
                 }
             }
+            recorder.hold(p, tick)?;
             let tick_ns = clock.tick_ns(sim.time(), now_ns());
             let c0 = now_ns();
             let (mut e, mut f, mut tr) = (sim.encoder_frame(), sim.psd_frame(), sim.truth());
@@ -70,17 +73,31 @@ pub fn serve(p: &mut Process, sim: &mut PlantSim) -> anyhow::Result<()> {
             if !applied.fresh {
                 p.health.stale += 1;
             }
-            // The records of this tick, written while nothing waits on the plant (after the
-            // actuation came), so the frames' subscribers run first on a shared core.
-            if let Some(r) = rec.as_mut() {
-                r.before_step(sim, &e, &f, &tr, &applied)?;
-            }
             let t_tick = sim.time();
+            let points = thruster_points(sim);
+            let n_events = sim.events().len();
             sim.step(&applied.valves, &applied.servos)
                 .map_err(|err| anyhow::anyhow!("tick {tick}: {err}"))?;
-            if let Some(r) = rec.as_mut() {
-                r.after_step(sim, tick, t_tick, &applied)?;
+            // What was applied and integrated, for the record (after the tick's frames).
+            let th = sim.truth().thrust;
+            let mut done = PlantTick {
+                stamp: e.stamp,
+                t_s: t_tick,
+                thrust: th,
+                point: points,
+                nozzle_n: sim.nozzle_thrust(),
+                valves_open_s: sim.valves_open_s(),
+                valves: applied.valves,
+                servos: applied.servos,
+                fresh: u8::from(applied.fresh),
+                joints_held: u8::from(sim.joints_held()),
+                ..PlantTick::default()
+            };
+            done.stamp.sent_ns = now_ns();
+            for ev in &sim.events()[n_events..] {
+                events_pub.send(ev.to_msg(done.stamp))?;
             }
+            tick_pub.send(done)?;
             // The scenario has ended (the supervisor's status of this tick came before its
             // command): stop ticking, so the record ends at the same tick in every run.
             if status
@@ -107,11 +124,74 @@ pub fn serve(p: &mut Process, sim: &mut PlantSim) -> anyhow::Result<()> {
         }
         Ok(())
     })();
-    if let Some(r) = rec.as_mut() {
-        r.flush()?;
-        if let Some(d) = &p.args.run_dir {
-            PlantRecords::write_events(sim, d)?;
+    r
+}
+
+/// Each thruster's position in F now (where its force applies over the next tick).
+fn thruster_points(sim: &PlantSim) -> [[f64; 2]; 2] {
+    let base = sim.world().robot.base;
+    let th = sim.model().robot.thrusters();
+    [0, 1].map(|k| {
+        let q = base.transform(th[k].position);
+        [q.x, q.y]
+    })
+}
+
+/// In lockstep, the plant's wait for the recorder: a tick is served only when the
+/// recorder's progress is within [`RECORDER_LAG`] ticks, so nothing it records is lost
+/// however fast the rig runs. Without a recorder (no progress ever published: a test, a
+/// bench) or in realtime (the hardware does not wait) it does not hold. A recorder that
+/// stops advancing holds each tick for at most the lockstep timeout, reported.
+struct RecorderGate {
+    progress: Option<Sub<RecorderProgress>>,
+    recorded: Option<u64>,
+    timeout: Duration,
+    late: u64,
+}
+
+impl RecorderGate {
+    fn new(p: &Process) -> anyhow::Result<Self> {
+        let progress = match p.rig.clock {
+            Clock::Lockstep => Some(p.node.reader(&topics::RECORDER)?),
+            Clock::Realtime => None,
+        };
+        Ok(Self {
+            progress,
+            recorded: None,
+            timeout: Duration::from_secs_f64(p.rig.lockstep_timeout_ms * 1e-3),
+            late: 0,
+        })
+    }
+
+    /// Holds until the recorder has recorded tick `tick - RECORDER_LAG`.
+    fn hold(&mut self, p: &mut Process, tick: u64) -> anyhow::Result<()> {
+        let Some(sub) = &self.progress else {
+            return Ok(());
+        };
+        let deadline = Instant::now() + self.timeout;
+        loop {
+            if let Some(s) = sub.latest()? {
+                self.recorded = Some(s.stamp.tick);
+            }
+            match self.recorded {
+                None => return Ok(()),
+                Some(r) if r + RECORDER_LAG >= tick => return Ok(()),
+                Some(_) => {}
+            }
+            let now = Instant::now();
+            if now >= deadline || !p.running() {
+                self.late += 1;
+                if self.late <= 3 {
+                    eprintln!(
+                        "plant: tick {tick}: the recorder is more than {RECORDER_LAG} ticks \
+                         behind (recorded {:?}); going on",
+                        self.recorded
+                    );
+                }
+                p.health.stale += 1;
+                return Ok(());
+            }
+            sub.wait(deadline - now)?;
         }
     }
-    r
 }

@@ -90,6 +90,12 @@ impl<W: Write> LogWriter<W> {
         Ok(Self { out })
     }
 
+    /// Continues a log whose magic (and records) are already in `out` (a restarted
+    /// recorder appending to the run's log).
+    pub fn appending(out: W) -> Self {
+        Self { out }
+    }
+
     /// Appends a record (with `sent_ns` zeroed).
     pub fn write(&mut self, r: &Record) -> std::io::Result<()> {
         let mut r = *r;

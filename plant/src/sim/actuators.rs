@@ -8,7 +8,7 @@
 use float_shared::kinematics::NJ;
 use float_shared::model::ArmId;
 use float_shared::rig::Servo;
-use float_shared::wire::{ServoCommand, ValveCommand};
+use float_shared::wire::{ServoCommand, ValveCommand, NOZZLES};
 use glam::DVec2;
 use nalgebra::{Cholesky, SMatrix};
 
@@ -324,7 +324,15 @@ impl PlantSim {
     /// Valve-seconds open over the last tick, summed over the eight nozzles (0: every
     /// valve was closed for the whole tick).
     pub fn valves_open_s(&self) -> f64 {
-        self.open_s
+        self.nozzle_open_s.iter().sum()
+    }
+
+    /// Mean thrust of each nozzle over the last tick (N), `n1..n8`: the valve's open time
+    /// over the period times its thruster's thrust.
+    pub fn nozzle_thrust(&self) -> [f64; NOZZLES] {
+        let period = self.period_s();
+        let th = self.model.robot.thrusters();
+        std::array::from_fn(|i| self.nozzle_open_s[i] / period * th[i / 4].max_thrust)
     }
 
     /// Whether the servos hold the joints (the safe state of the motion board).

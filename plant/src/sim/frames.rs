@@ -172,8 +172,10 @@ impl PlantSim {
     pub fn truth(&self) -> Truth {
         let mut t = Truth {
             stamp: self.stamp(),
+            t_s: self.time(),
             latched: self.latched_bits(),
             thrust: self.thrust,
+            systems: system_values(&self.model, &self.world()),
             ..Truth::default()
         };
         t.n = self.bodies_into(&mut t.bodies) as u32;
@@ -215,4 +217,14 @@ impl PlantSim {
     pub fn model(&self) -> &Model {
         &self.model
     }
+}
+
+/// The systems RS, MS, AS of `w` as [`Truth::systems`] (the rows of `systems.csv`).
+pub(super) fn system_values(model: &Model, w: &World) -> [TruthBody; 3] {
+    let s = w.systems(model);
+    [&s.rs, &s.ms, &s.as_].map(|st| {
+        [
+            st.mass, st.inertia, st.com.x, st.com.y, st.theta, st.v.x, st.v.y, st.omega,
+        ]
+    })
 }

@@ -8,7 +8,9 @@
 use float_shared::geom::{cross, wrap_angle, Pose, Twist};
 use float_shared::kinematics::{body_frames, link_frames, NB, NJ};
 use float_shared::model::{ArmId, Model, TableId};
-use float_shared::wire::{EventKind, TruthBody, MAX_BODIES};
+use float_shared::wire::{
+    EventKind, PlantEventCode, PlantEventMsg, Stamp, TruthBody, MAX_BODIES, NO_INDEX,
+};
 use float_shared::world::{Holder, Owner};
 use glam::DVec2;
 use nalgebra::Cholesky;
@@ -148,6 +150,75 @@ impl PlantEvent {
             PlantEventKind::Join { .. } => Some(EventKind::Join.into()),
             PlantEventKind::Unlatch { .. } | PlantEventKind::GripperFault { .. } => None,
         }
+    }
+
+    /// The event as published on `float/plant/events` (a row of `plant_events.csv`),
+    /// stamped with the tick's `stamp`.
+    pub fn to_msg(&self, stamp: Stamp) -> PlantEventMsg {
+        let idx = |i: usize| i as u32;
+        let mut m = PlantEventMsg {
+            stamp,
+            t_s: self.t,
+            table: u8::MAX,
+            part: NO_INDEX,
+            slot: NO_INDEX,
+            to: NO_INDEX,
+            ..PlantEventMsg::default()
+        };
+        let (code, arm) = match self.kind {
+            PlantEventKind::Capture {
+                arm,
+                table,
+                part,
+                slot,
+                offset,
+                offset_angle,
+                ke_before,
+                ke_after,
+            } => {
+                (m.table, m.part, m.slot) =
+                    (table.index() as u8, idx(part), slot.map_or(NO_INDEX, idx));
+                (m.offset_m, m.offset_rad, m.ke_before, m.ke_after) =
+                    (offset, offset_angle, ke_before, ke_after);
+                m.has_energy = 1;
+                (PlantEventCode::Capture, arm)
+            }
+            PlantEventKind::Pickup { arm, table, part } => {
+                (m.table, m.part) = (table.index() as u8, idx(part));
+                (PlantEventCode::Pickup, arm)
+            }
+            PlantEventKind::Release {
+                arm,
+                table,
+                part,
+                slot,
+            } => {
+                (m.table, m.part, m.slot) = (table.index() as u8, idx(part), idx(slot));
+                (PlantEventCode::Release, arm)
+            }
+            PlantEventKind::Unlatch { arm, table } => {
+                m.table = table.index() as u8;
+                (PlantEventCode::Unlatch, arm)
+            }
+            PlantEventKind::Join {
+                arm,
+                part,
+                to,
+                ke_before,
+                ke_after,
+            } => {
+                (m.part, m.to, m.ke_before, m.ke_after) = (idx(part), idx(to), ke_before, ke_after);
+                m.has_energy = 1;
+                (PlantEventCode::Join, arm)
+            }
+            PlantEventKind::GripperFault { arm, part } => {
+                m.part = idx(part);
+                (PlantEventCode::GripperFault, arm)
+            }
+        };
+        m.kind = code.into();
+        m.arm = arm.index() as u8;
+        m
     }
 }
 

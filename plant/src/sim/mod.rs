@@ -234,8 +234,8 @@ pub struct PlantSim {
     /// fast mode).
     last_thrust: [DVec2; 2],
     thrust: [[f64; 2]; 2],
-    /// Valve-seconds open over the last tick (sum over the nozzles).
-    open_s: f64,
+    /// Seconds each valve was open over the last tick.
+    nozzle_open_s: [f64; NOZZLES],
     accel_tilt: DVec2,
     faults: Vec<float_shared::rig::Fault>,
     psd: PsdSensor,
@@ -350,7 +350,7 @@ impl PlantSim {
             excited: EXCITED_STEPS,
             last_thrust: [DVec2::ZERO; 2],
             thrust: [[0.0; 2]; 2],
-            open_s: 0.0,
+            nozzle_open_s: [0.0; NOZZLES],
             faults: rig.faults.clone(),
             accel_tilt: GRAVITY * DVec2::new(ty.to_radians().sin(), -tx.to_radians().sin()),
             psd,
@@ -436,11 +436,9 @@ impl PlantSim {
             let f = i / period;
             *out = [f.x, f.y];
         }
-        self.open_s = self
-            .valves
-            .iter()
-            .map(|v| v.open_time(t0, t0 + period))
-            .sum();
+        for (o, v) in self.nozzle_open_s.iter_mut().zip(&self.valves) {
+            *o = v.open_time(t0, t0 + period);
+        }
         self.tick += 1;
         Ok(())
     }

@@ -77,8 +77,10 @@ impl<'a> PhysicsStep<'a> {
                 tick_ns: (self.t * 1e9).round() as u64,
                 sent_ns: 0,
             },
+            t_s: self.t,
             latched: self.sim.latched_bits(),
             thrust: self.thrust_force().map(|f| [f.x, f.y]),
+            systems: super::frames::system_values(self.sim.model(), &self.sim.world()),
             ..Truth::default()
         };
         t.n = self.bodies_into(&mut t.bodies) as u32;

@@ -4,16 +4,15 @@
 //! Wakes on each bulb sample (tick k) and runs [`Estimator::step`] on what came since the
 //! last one (its input rules are there). Started again by `float up` after a crash
 //! (`--restarted`), it knows nothing of the run: it publishes invalid estimates (the
-//! supervisor holds) until the supervisor's membership arrives. Its record
-//! (`estimates.csv`) is flushed every tick; a restarted process appends to it.
+//! supervisor holds) until the supervisor's membership arrives. Its estimates, with
+//! their variances and counters, are the recorder's `estimates.csv`.
 
 use std::process::ExitCode;
 
 use float_processes::stages::estimator::{Estimator, EstimatorInputs, MembershipOutcome};
-use float_shared::records::{EstimateRow, SystemEstimate, ESTIMATES};
 use float_shared::rig::runner::{self, Cycle, NoExtra, Take};
 use float_shared::rig::sys::now_ns;
-use float_shared::wire::{topics, Estimate, HealthState};
+use float_shared::wire::{topics, HealthState};
 
 fn main() -> ExitCode {
     runner::run::<NoExtra>("estimator", "estimator", "estimator", |p| {
@@ -31,12 +30,6 @@ fn main() -> ExitCode {
             p.node.reader(&topics::MEMBERSHIP)?,
         );
         let state = p.node.publisher(&topics::STATE)?;
-        let mut record = p
-            .args
-            .run_dir
-            .as_deref()
-            .map(|d| ESTIMATES.append(d))
-            .transpose()?;
         p.set_health(HealthState::Ready, "waiting for bulbs")?;
         let (mut e, mut v, mut s, mut m) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
         let mut members_rejected = 0u64;
@@ -61,32 +54,8 @@ fn main() -> ExitCode {
                 MembershipOutcome::None | MembershipOutcome::Ignored => {}
             }
             let c = *est.counters();
-            if let Some(w) = record.as_mut() {
-                w.write(&row(&out.estimate, c.bulbs_lost, c.outliers))?;
-                w.flush()?;
-            }
             p.health.rejected = c.rejected + c.outliers + c.encoder_rejected + members_rejected;
             Ok(Cycle::sent(out.estimate.stamp.sent_ns))
         })
     })
-}
-
-/// The row of `estimates.csv` for an estimate.
-fn row(e: &Estimate, bulbs_lost: u64, outliers: u64) -> EstimateRow {
-    let sys = |i: usize| {
-        let [x, y, th] = e.x[i];
-        let [vx, vy, w] = e.xd[i];
-        SystemEstimate {
-            state: [x, y, th, vx, vy, w],
-            sigma: [0, 1, 2].map(|k| e.var[i][k].sqrt()),
-        }
-    };
-    EstimateRow {
-        t: e.stamp.tick_ns as f64 * 1e-9,
-        tick: e.stamp.tick,
-        valid: e.valid,
-        systems: [sys(0), sys(1), sys(2)],
-        bulbs_lost,
-        outliers,
-    }
 }

@@ -3,14 +3,13 @@
 //! Wakes on each estimate and runs one cycle of [`Supervisor::step`] with the encoder
 //! frames that came (the switches), publishes its status (first: the estimator applies
 //! announced events on the next tick), its command, its membership (what a restarted
-//! estimator starts from), then lets the supervisor re-plan off the latency path. Writes
-//! the step log to `events.csv` in the run folder, flushed as written. On SIGTERM its
+//! estimator starts from), then lets the supervisor re-plan off the latency path, and
+//! publishes its step log (`float/sup/log`: the recorder's `events.csv`). On SIGTERM its
 //! last command ends the stream (hold, `end = 1`): the actuator goes safe at once.
 
 use std::process::ExitCode;
 
 use float_processes::stages::supervisor::{Supervisor, SupervisorInputs};
-use float_shared::records::{EventRow, TableError, TableWriter, EVENTS};
 use float_shared::rig::runner::{self, Cycle, NoExtra, Take};
 use float_shared::rig::sys::now_ns;
 use float_shared::wire::{topics, HealthState};
@@ -22,13 +21,8 @@ fn main() -> ExitCode {
         let status = p.node.publisher(&topics::SUPERVISOR)?;
         let command = p.node.publisher(&topics::COMMAND)?;
         let membership = p.node.publisher(&topics::MEMBERSHIP)?;
+        let log = p.node.publisher(&topics::STEP_LOG)?;
         let mut sup = Supervisor::new(&p.scenario, &p.rig.supervisor, p.rig.plant.prismatic_s);
-        let mut log = p
-            .args
-            .run_dir
-            .as_deref()
-            .map(|d| EVENTS.create(d))
-            .transpose()?;
         status.send(sup.status())?;
         p.set_health(HealthState::Ready, "waiting for estimates")?;
         let mut switches = Vec::new();
@@ -61,8 +55,8 @@ fn main() -> ExitCode {
                 }
             }
             p.health.rejected = sup.rejected();
-            if let Some(f) = log.as_mut() {
-                write_log(f, &mut sup)?;
+            for l in sup.take_log() {
+                log.send(l.to_msg(est.stamp))?;
             }
             if sup.finished() && !reported_end {
                 reported_end = true;
@@ -78,29 +72,10 @@ fn main() -> ExitCode {
         let mut last = sup.final_command();
         last.stamp.sent_ns = now_ns();
         command.send(last)?;
-        if let Some(w) = log.as_mut() {
-            w.flush()?;
+        for l in sup.take_log() {
+            log.send(l.to_msg(last.stamp))?;
         }
         p.set_health(HealthState::Stopped, "stopped: command stream ended (hold)")?;
         Ok(())
     })
-}
-
-/// Appends the supervisor's new log lines to `events.csv`, flushed.
-fn write_log(w: &mut TableWriter<EventRow>, sup: &mut Supervisor) -> Result<(), TableError> {
-    let lines = sup.take_log();
-    for l in &lines {
-        w.write(&EventRow {
-            t: l.t,
-            step: l.step,
-            primitive: l.primitive.to_string(),
-            event: l.event.clone(),
-            node: None,
-            rates: l.rates,
-        })?;
-    }
-    if !lines.is_empty() {
-        w.flush()?;
-    }
-    Ok(())
 }

@@ -19,8 +19,8 @@ use float_shared::plan::{self, Motion, Plan, Propulsion, Segment};
 use float_shared::rig::SupervisorConfig;
 use float_shared::scenario::{Scenario, Step};
 use float_shared::wire::{
-    set_msg, valid, EncoderFrame, Estimate, EventKind, Membership, Primitive, RunState,
-    SupervisorCommand, SupervisorStatus,
+    set_msg, valid, EncoderFrame, Estimate, EventKind, Membership, Primitive, RunState, Stamp,
+    StepLog, SupervisorCommand, SupervisorStatus, NO_PRIMITIVE,
 };
 use float_shared::world::{Dock, Owner, World};
 use glam::DVec2;
@@ -38,6 +38,22 @@ pub struct LogLine {
     pub event: String,
     /// RS, MS, AS rates estimated at that moment.
     pub rates: [[f64; 3]; 3],
+}
+
+impl LogLine {
+    /// The line as published on `float/sup/log`, stamped with the estimate's `stamp`.
+    pub fn to_msg(&self, stamp: Stamp) -> StepLog {
+        let mut m = StepLog {
+            stamp,
+            t_s: self.t,
+            rates: self.rates,
+            step: self.step as u32,
+            primitive: Primitive::from_name(self.primitive).map_or(NO_PRIMITIVE, u8::from),
+            ..StepLog::default()
+        };
+        set_msg(&mut m.event, &self.event);
+        m
+    }
 }
 
 #[derive(Debug, Clone, PartialEq)]

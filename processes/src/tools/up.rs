@@ -53,8 +53,9 @@ impl Default for UpOptions {
 
 pub use crate::tools::summary::Outcome;
 
-/// The processes of the set, in start order (the boundary last).
-const CONSUMERS: [&str; 4] = ["actuator", "supervisor", "estimator", "psd"];
+/// The processes of the set, in start order (the boundary last): the recorder first, so
+/// it records from the first sample; the actuation before what commands it.
+const CONSUMERS: [&str; 5] = ["recorder", "actuator", "supervisor", "estimator", "psd"];
 
 struct Proc {
     name: String,
@@ -338,6 +339,7 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
                     return Ok(Outcome::Done);
                 }
                 let policy = match name.as_str() {
+                    "recorder" => rig.processes.recorder.policy,
                     "plant" => rig.processes.plant.policy,
                     "psd" => rig.processes.psd.policy,
                     "estimator" => rig.processes.estimator.policy,
@@ -345,6 +347,15 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
                     _ => rig.processes.actuator.policy,
                 };
                 eprintln!("float up: {name} died ({how})");
+                // A process that reported its failure (the recorder's full disk, ...)
+                // would fail again: the run stops, with its reason.
+                let failed = watch
+                    .health(&name)
+                    .filter(|h| h.health_state() == Ok(HealthState::Failed))
+                    .map(|h| wire::msg(&h.msg));
+                if let Some(why) = failed {
+                    return Ok(Outcome::Died(name, format!("{how}; {why}")));
+                }
                 if policy == Policy::Restart && restarts.len() < 10 {
                     restarts.push((name.clone(), how));
                     eprintln!("float up: restarting {name}");
@@ -390,11 +401,20 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
         }
     })();
     // Stop in order: the supervisor (its stream ends: the actuator holds safe), sensing,
-    // the actuator, the hardware last.
+    // the actuator, the hardware, and the recorder last (it records everything before).
     let mut exits = Vec::new();
-    for name in ["supervisor", "estimator", "psd", "actuator", "plant"] {
+    for name in [
+        "supervisor",
+        "estimator",
+        "psd",
+        "actuator",
+        "plant",
+        "recorder",
+    ] {
         if let Some(p) = procs.iter_mut().find(|p| p.name == name) {
-            exits.push((name.to_string(), stop(p, Duration::from_secs(3))));
+            // The recorder last, given time to drain and complete `run.mcap`.
+            let grace = Duration::from_secs(if name == "recorder" { 20 } else { 3 });
+            exits.push((name.to_string(), stop(p, grace)));
         }
         if name == "supervisor" {
             wait_until_safe(&mut watch, &mut procs, Duration::from_secs(1));

@@ -286,20 +286,54 @@ pub const ACTUATION: Table<ActuationRow> = Table::new(
     ],
 );
 
-/// One event of the plant (a capture, a pickup, a release, a join): `plant_events.csv`.
+/// One event of the plant (a capture, a pickup, a release, a join): `plant_events.csv`
+/// of a run. One value per field; what does not apply to the event is empty.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PlantEventRow {
-    /// Time (s).
+    /// Time of the physics step it happened in (s).
     pub t: f64,
     /// The tick.
     pub tick: u64,
-    /// What happened.
+    /// What happened: `capture`, `pickup`, `release`, `unlatch`, `join`, `gripper_fault`.
     pub event: String,
+    /// The arm (`A`, `B`).
+    pub arm: String,
+    /// The table (`MS` material, `AS` assembly).
+    pub table: Option<String>,
+    /// The workpiece at the latch or gripper.
+    pub part: Option<String>,
+    /// The slot (of a release latch or a release).
+    pub slot: Option<u32>,
+    /// The part a join joined.
+    pub to: Option<String>,
+    /// How far a capture's centering moved the table (m).
+    pub offset_m: Option<f64>,
+    /// How far it turned the table (rad, signed).
+    pub offset_rad: Option<f64>,
+    /// Kinetic energy of all bodies before the impact (J).
+    pub ke_before_j: Option<f64>,
+    /// Kinetic energy after it (J).
+    pub ke_after_j: Option<f64>,
 }
 
 /// The plant's events.
-pub const PLANT_EVENTS: Table<PlantEventRow> =
-    Table::new("plant_events.csv", &["t", "tick", "event"]);
+pub const PLANT_EVENTS: Table<PlantEventRow> = Table::new(
+    "plant_events.csv",
+    &[
+        "t",
+        "tick",
+        "event",
+        "arm",
+        "table",
+        "part",
+        "slot",
+        "to",
+        "offset_m",
+        "offset_rad",
+        "ke_before_j",
+        "ke_after_j",
+    ],
+);
 
 /// Whether the live actuation of a replayed tick matched the recorded one:
 /// `replay.csv`.

@@ -308,6 +308,9 @@ pub struct Processes {
     pub supervisor: ProcessConfig,
     /// Actuator.
     pub actuator: ProcessConfig,
+    /// Recorder. Default `restart`: a restarted recorder writes the next `run.<n>.mcap`
+    /// and appends to the CSV files; what it missed is a gap in `recording.toml`.
+    pub recorder: ProcessConfig,
 }
 
 impl Default for Processes {
@@ -324,6 +327,9 @@ impl Default for Processes {
             estimator: restart,
             supervisor: stop.clone(),
             actuator: stop,
+            recorder: ProcessConfig {
+                policy: Policy::Restart,
+            },
         }
     }
 }

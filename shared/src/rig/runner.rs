@@ -22,10 +22,11 @@ use clap::{Args, Parser};
 use crate::rig::config::{RigConfig, WaitMode};
 use crate::rig::hardware::ActuationLatch;
 use crate::rig::sys;
-use crate::rig::timing::{TickLog, TickRecord};
 use crate::rig::transport::{IpcError, Payload, Pub, RigNode, Sub};
 use crate::scenario::Scenario;
-use crate::wire::{topics, Health, HealthState, ServoCommand, Stamp, Stamped, ValveCommand};
+use crate::wire::{
+    topics, Health, HealthState, ServoCommand, Stamp, Stamped, TickRecord, ValveCommand,
+};
 
 /// Health is published every this many cycles (and at once on a change of state).
 pub const HEALTH_EVERY: u64 = 10;
@@ -95,7 +96,8 @@ pub struct Process<X: Args = NoExtra> {
     /// The health it publishes; a body may set its counters (`rejected`, ...).
     pub health: Health,
     cycles_since_publish: u64,
-    ticks: TickLog,
+    /// Per-cycle timing records (with `[timing] record`), for the recorder.
+    timing: Option<Pub<TickRecord>>,
     last_tick: Option<u64>,
 }
 
@@ -153,7 +155,10 @@ impl<X: Args> Process<X> {
         }
         let node = RigNode::new(&rig.domain, name)?.with_wait(timing.wait, timing.hybrid_spin());
         let health_pub = node.publisher(&topics::health(name))?;
-        let ticks = TickLog::create(timing, args.run_dir.as_deref(), name)?;
+        let timing = match timing.record {
+            true => Some(node.publisher(&topics::timing(name))?),
+            false => None,
+        };
         Ok(Self {
             name,
             args,
@@ -163,7 +168,7 @@ impl<X: Args> Process<X> {
             health_pub,
             health: Health::default(),
             cycles_since_publish: 0,
-            ticks,
+            timing,
             last_tick: None,
         })
     }
@@ -213,14 +218,16 @@ impl<X: Args> Process<X> {
         if h.state < u8::from(HealthState::Running) {
             h.state = HealthState::Running.into();
         }
-        self.ticks.push(&TickRecord {
-            tick: c.tick.unwrap_or(stamp.tick),
-            due_ns: c.due_ns,
-            start_ns,
-            recv_ns: c.recv_ns.unwrap_or(start_ns),
-            sent_ns: c.sent_ns,
-            compute_ns: c.compute_ns.unwrap_or(c.sent_ns.saturating_sub(start_ns)),
-        })?;
+        if let Some(t) = &self.timing {
+            t.send(TickRecord {
+                tick: c.tick.unwrap_or(stamp.tick),
+                due_ns: c.due_ns,
+                start_ns,
+                recv_ns: c.recv_ns.unwrap_or(start_ns),
+                sent_ns: c.sent_ns,
+                compute_ns: c.compute_ns.unwrap_or(c.sent_ns.saturating_sub(start_ns)),
+            })?;
+        }
         self.cycles_since_publish += 1;
         if self.cycles_since_publish >= HEALTH_EVERY {
             self.publish_health()?;
@@ -296,7 +303,6 @@ impl<X: Args> Process<X> {
     }
 
     fn finish(&mut self, result: &anyhow::Result<()>) {
-        let _ = self.ticks.flush();
         let (state, msg) = match result {
             Ok(()) => (HealthState::Stopped, "stopped".to_string()),
             Err(e) => (HealthState::Failed, format!("failed: {e:#}")),

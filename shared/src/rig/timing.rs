@@ -1,42 +1,22 @@
 //! Per-tick timing records: what each process did when, for `float bench`.
 //!
-//! Written only when the rig's `[timing] record` is set; one 48-byte record per cycle.
+//! Published by every process when the rig's `[timing] record` is set (one 48-byte
+//! [`TickRecord`] per cycle on `float/<process>/timing`); the recorder writes them to
+//! `timing_<process>.bin`.
 
 use std::io::Write;
 use std::path::Path;
 
 use crate::rig::config::TimingConfig;
 
-/// One cycle of one process, as `float bench` reads it (all times
-/// [`now_ns`](crate::rig::sys::now_ns); 0 = none).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub struct TickRecord {
-    /// The hardware tick the cycle is for.
-    pub tick: u64,
-    /// The plant: when the tick was due. Others: 0.
-    pub due_ns: u64,
-    /// The cycle began: the plant woke for the tick; the others took their input.
-    pub start_ns: u64,
-    /// The input that ends this process's hop was taken: the plant, the valve command of
-    /// this tick; the actuator, the supervisor's command of this tick; the others, their
-    /// input (= `start_ns`). 0: it did not come in time.
-    pub recv_ns: u64,
-    /// The `sent_ns` stamped on the output (just before it was published).
-    pub sent_ns: u64,
-    /// The cycle's work: from taking the input to stamping the output (publishing not
-    /// included: a woken subscriber may preempt the publisher). The plant: its whole
-    /// busy time in the tick (frames, publishing, records, physics), the wait for the
-    /// actuation excluded.
-    pub compute_ns: u64,
-}
+pub use crate::wire::TickRecord;
 
 const TICK_MAGIC: &[u8; 8] = b"FLTTICK1";
 
-/// The per-tick timing records of one process, `timing_<process>.bin` in the run folder,
-/// written only when the rig's `[timing] record` is set (otherwise every call is a no-op).
-/// Each record is written out as it is pushed (one `write` of 48 bytes, after the tick's
-/// samples are sent), so a killed process loses none; a restarted process appends to its
-/// file.
+/// The per-tick timing records of one process, `timing_<process>.bin` in the run folder
+/// (the recorder's): the 8-byte magic, then 48 bytes per record, little-endian. Buffered;
+/// [`TickLog::flush`] writes them out. A restarted recorder appends to the file. Without
+/// `[timing] record` or a run folder every call is a no-op.
 pub struct TickLog {
     out: Option<std::io::BufWriter<std::fs::File>>,
 }
@@ -57,7 +37,7 @@ impl TickLog {
             .append(true)
             .open(&path)?;
         let empty = f.metadata()?.len() == 0;
-        let mut out = std::io::BufWriter::with_capacity(256, f);
+        let mut out = std::io::BufWriter::with_capacity(64 * 1024, f);
         if empty {
             out.write_all(TICK_MAGIC)?;
         }
@@ -89,8 +69,7 @@ impl TickLog {
         {
             b[8 * i..8 * i + 8].copy_from_slice(&v.to_le_bytes());
         }
-        out.write_all(&b)?;
-        out.flush()
+        out.write_all(&b)
     }
 
     /// Writes the buffered records out.

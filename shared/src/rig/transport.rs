@@ -55,6 +55,14 @@ pub fn domain_config(domain: &str) -> Result<Config, IpcError> {
 pub trait Payload: std::fmt::Debug + ZeroCopySend + Copy + 'static {}
 impl<T: std::fmt::Debug + ZeroCopySend + Copy + 'static> Payload for T {}
 
+/// The versioned type name of a payload (`float::Truth::v2`): what iceoryx2 compares when
+/// a port connects, and the schema name of its channel in `run.mcap`.
+pub fn type_name<T: Payload>() -> &'static str {
+    // SAFETY: `type_name` only returns the name given by `#[type_name(...)]`; it is
+    // unsafe to implement (a wrong name breaks the type check), not to call.
+    unsafe { <T as ZeroCopySend>::type_name() }
+}
+
 /// A node of the rig.
 pub struct RigNode {
     node: Node<ipc::Service>,
@@ -62,10 +70,15 @@ pub struct RigNode {
     spin: Duration,
 }
 
-/// How many samples a subscriber buffers, and the history a late subscriber gets.
+/// How many samples a subscriber buffers, and the history a late subscriber gets: 64
+/// samples everywhere (the recorder drains every service at least every 20 ms, and in
+/// lockstep the plant runs at most `RECORDER_LAG` ticks ahead of it); the status services
+/// (health, the supervisor's status, the recorder's progress) keep their last sample for
+/// a late subscriber.
 fn qos(service: &str) -> (usize, usize) {
-    if service.ends_with("/health") || service == crate::wire::services::SUPERVISOR {
-        (4, 1)
+    use crate::wire::services::{RECORDER, SUPERVISOR};
+    if service.ends_with("/health") || service == SUPERVISOR || service == RECORDER {
+        (64, 1)
     } else {
         (64, 0)
     }

@@ -129,6 +129,8 @@ impl Estimator {
         let mut e = Estimate {
             stamp: self.stamp,
             events_applied: self.counters.events_applied as u32,
+            bulbs_lost: self.counters.bulbs_lost,
+            outliers: self.counters.outliers,
             ..Estimate::default()
         };
         let max_age = (self.cfg.max_age_ms * 1e6) as u64;

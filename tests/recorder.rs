@@ -1,0 +1,241 @@
+//! The recorder end to end: `float up` of the L assembly, its run folder read back by
+//! tools that know nothing of this project (Python's `mcap` reader from PyPI and the
+//! standard `csv` and `json` modules, `tests/py/check_run.py`) and by the `csv` crate
+//! through the record schemas; `float plot` on the run folder.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+use float_shared::records::{
+    ACTUATION, BODIES, ESTIMATES, EVENTS, NOZZLES, PLANT_EVENTS, SHAPES, SYSTEMS, THRUST,
+};
+use float_tests::{float, repo, TestRig};
+
+/// The L assembly in lockstep, run once for the tests of this file.
+fn l_run() -> &'static (TestRig, PathBuf) {
+    static RUN: OnceLock<(TestRig, PathBuf)> = OnceLock::new();
+    RUN.get_or_init(|| {
+        let rig = TestRig::new(
+            env!("CARGO_TARGET_TMPDIR"),
+            "rec",
+            "clock = \"lockstep\"\nseed = 3",
+            None,
+        );
+        let (dir, out) = rig.up("a");
+        assert!(
+            out.status.success(),
+            "float up failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        (rig, dir)
+    })
+}
+
+/// A Python with PyPI's `mcap`: `target/py` (which `.ci/run` creates), made here if it is
+/// missing.
+fn python() -> PathBuf {
+    static PY: OnceLock<PathBuf> = OnceLock::new();
+    PY.get_or_init(|| {
+        let venv = repo().join("target/py");
+        let py = venv.join("bin/python");
+        let has_mcap = |py: &Path| {
+            Command::new(py)
+                .args(["-c", "import mcap"])
+                .status()
+                .is_ok_and(|s| s.success())
+        };
+        if !has_mcap(&py) {
+            let ok = Command::new("python3")
+                .args(["-m", "venv"])
+                .arg(&venv)
+                .status()
+                .is_ok_and(|s| s.success())
+                && Command::new(venv.join("bin/pip"))
+                    .args(["install", "--quiet", "mcap==1.6.0"])
+                    .status()
+                    .is_ok_and(|s| s.success());
+            assert!(
+                ok && has_mcap(&py),
+                "could not make a Python venv with PyPI's mcap in {} (python3 and network \
+                 needed once)",
+                venv.display()
+            );
+        }
+        py
+    })
+    .clone()
+}
+
+/// What `tests/py/check_run.py` found in the run folder.
+fn python_view(dir: &Path) -> serde_json::Value {
+    let out = Command::new(python())
+        .arg(repo().join("tests/py/check_run.py"))
+        .arg(dir)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "check_run.py: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// The plant ticks of the run (rows of `actuation.csv`).
+fn ticks(dir: &Path) -> u64 {
+    let mut n = 0;
+    ACTUATION
+        .for_each(dir, |_, _| {
+            n += 1;
+            Ok(())
+        })
+        .unwrap();
+    n
+}
+
+#[test]
+fn run_mcap_has_every_service_one_message_per_tick_decodable_without_our_code() {
+    let (_, dir) = l_run();
+    let v = python_view(dir);
+    let n = ticks(dir);
+    assert!(n > 9000, "{n} ticks");
+    let ch = &v["channels"];
+    let declared: Vec<&str> = v["declared"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|s| s.as_str().unwrap())
+        .collect();
+    // Every service of the domain has its channel, with its versioned schema name.
+    for (topic, schema) in [
+        ("float/hw/psd", "float::PsdFrame::v1"),
+        ("float/hw/encoders", "float::EncoderFrame::v1"),
+        ("float/hw/valves", "float::ValveCommand::v1"),
+        ("float/hw/servos", "float::ServoCommand::v1"),
+        ("float/psd/bulbs", "float::Bulbs::v1"),
+        ("float/est/state", "float::Estimate::v2"),
+        ("float/sup/command", "float::SupervisorCommand::v1"),
+        ("float/sup/status", "float::SupervisorStatus::v1"),
+        ("float/sup/membership", "float::Membership::v1"),
+        ("float/plant/truth", "float::Truth::v2"),
+        ("float/plant/tick", "float::PlantTick::v1"),
+        ("float/plant/events", "float::PlantEvent::v1"),
+        ("float/sup/log", "float::StepLog::v1"),
+    ] {
+        assert!(
+            declared.contains(&topic),
+            "no channel {topic}: {declared:?}"
+        );
+        assert_eq!(ch[topic]["schema"], schema, "{topic}");
+    }
+    for p in ["plant", "psd", "estimator", "supervisor", "actuator"] {
+        for s in ["health", "timing"] {
+            let t = format!("float/{p}/{s}");
+            assert!(declared.contains(&t.as_str()), "no channel {t}");
+        }
+    }
+    // The per-tick services: every tick once (the actuation's last command answers the
+    // tick after the plant's last, or repeats the last: one more message at most).
+    for topic in [
+        "float/hw/psd",
+        "float/hw/encoders",
+        "float/psd/bulbs",
+        "float/est/state",
+        "float/sup/membership",
+        "float/plant/truth",
+        "float/plant/tick",
+        "float/sup/command",
+        "float/sup/status",
+        "float/hw/valves",
+        "float/hw/servos",
+    ] {
+        let c = &ch[topic];
+        let (m, d) = (
+            c["messages"].as_u64().unwrap(),
+            c["distinct_ticks"].as_u64().unwrap(),
+        );
+        assert_eq!(c["min_tick"], 0, "{topic}");
+        assert!(d >= n && d <= n + 1, "{topic}: {d} distinct ticks of {n}");
+        assert!(m >= n && m <= n + 1, "{topic}: {m} messages for {n} ticks");
+    }
+    // The plant's events: the three captures of the L assembly and what followed.
+    assert!(ch["float/plant/events"]["messages"].as_u64().unwrap() >= 5);
+}
+
+#[test]
+fn every_csv_reads_back_with_pythons_csv_and_the_csv_crate() {
+    let (_, dir) = l_run();
+    let v = python_view(dir);
+    let csv = v["csv"].as_object().unwrap();
+    let n = ticks(dir);
+    // Python's csv: every line has the header's fields (the Rust side: the same files
+    // through their schemas, each row a typed record).
+    macro_rules! both {
+        ($($table:expr),*) => {$({
+            let mut rows = 0u64;
+            $table.for_each(dir, |_, _| { rows += 1; Ok(()) }).unwrap();
+            let name = $table.path(dir).file_name().unwrap().to_string_lossy().into_owned();
+            let py = &csv[&name];
+            assert_eq!(py["rows"].as_u64().unwrap(), rows, "{name}");
+            let header: Vec<&str> = py["header"].as_array().unwrap().iter().map(|h| h.as_str().unwrap()).collect();
+            assert_eq!($table.header_line(), header.join(","), "{name}");
+        })*};
+    }
+    both!(
+        BODIES,
+        SYSTEMS,
+        THRUST,
+        NOZZLES,
+        ACTUATION,
+        ESTIMATES,
+        EVENTS,
+        PLANT_EVENTS,
+        SHAPES
+    );
+    let count = |t: &str| csv[t]["rows"].as_u64().unwrap();
+    assert_eq!(count("thrust.csv"), n);
+    assert_eq!(count("nozzles.csv"), n);
+    assert_eq!(count("estimates.csv"), n);
+    assert_eq!(count("systems.csv"), 3 * n);
+    // plant_events.csv: one value per field, named (no Rust debug text).
+    let mut captures = 0;
+    PLANT_EVENTS
+        .for_each(dir, |r, _| {
+            if r.event == "capture" {
+                captures += 1;
+                assert!(r.table.is_some() && r.part.is_some() && r.offset_m.is_some());
+                assert!(r.ke_after_j.unwrap() <= r.ke_before_j.unwrap() + 1e-12);
+            }
+            Ok(())
+        })
+        .unwrap();
+    assert_eq!(captures, 3, "two pickup dockings and one release docking");
+}
+
+#[test]
+fn float_plot_draws_a_run_folder() {
+    let (rig, dir) = l_run();
+    // A copy, so the other tests' folder stays as recorded.
+    let copy = rig.dir.join("plot");
+    let _ = std::fs::remove_dir_all(&copy);
+    std::fs::create_dir_all(&copy).unwrap();
+    for e in std::fs::read_dir(dir).unwrap() {
+        let e = e.unwrap();
+        if e.path().extension().is_some_and(|x| x == "csv") || e.file_name() == ".float-record" {
+            std::fs::copy(e.path(), copy.join(e.file_name())).unwrap();
+        }
+    }
+    let out = float(&["plot", copy.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "float plot: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for f in ["table.svg", "table.png", "rates.svg", "rates.png"] {
+        let len = std::fs::metadata(copy.join(f))
+            .map(|m| m.len())
+            .unwrap_or(0);
+        assert!(len > 10_000, "{f}: {len} bytes");
+    }
+}
