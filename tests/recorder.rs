@@ -239,3 +239,81 @@ fn float_plot_draws_a_run_folder() {
         assert!(len > 10_000, "{f}: {len} bytes");
     }
 }
+
+#[test]
+fn float_export_writes_the_recorders_csv_files_from_run_mcap_byte_for_byte() {
+    let (rig, dir) = l_run();
+    let out = rig.dir.join("export");
+    let _ = std::fs::remove_dir_all(&out);
+    let mcap = dir.join("run.mcap");
+    let o = float(&[
+        "export",
+        mcap.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in [
+        "bodies.csv",
+        "systems.csv",
+        "thrust.csv",
+        "nozzles.csv",
+        "actuation.csv",
+        "estimates.csv",
+        "events.csv",
+        "plant_events.csv",
+        "shapes.csv",
+        "boundary.bin",
+    ] {
+        let (a, b) = (
+            std::fs::read(dir.join(f)).unwrap(),
+            std::fs::read(out.join(f)).unwrap(),
+        );
+        assert!(
+            !a.is_empty() && a == b,
+            "{f}: the export differs from the live record"
+        );
+    }
+}
+
+#[test]
+fn a_torn_run_mcap_exports_every_complete_record_and_says_where_the_damage_starts() {
+    let (rig, dir) = l_run();
+    let full = std::fs::read(dir.join("run.mcap")).unwrap();
+    // A kill -9 of the recorder cuts the file short: no summary, a torn last chunk.
+    let torn = rig.dir.join("torn.mcap");
+    std::fs::write(&torn, &full[..full.len() * 6 / 10 + 13]).unwrap();
+    let out = rig.dir.join("torn-csv");
+    let _ = std::fs::remove_dir_all(&out);
+    let o = float(&[
+        "export",
+        torn.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("damaged from about byte"), "{err}");
+    // What was exported is the start of the full record, every row whole.
+    let (a, b) = (
+        std::fs::read_to_string(dir.join("actuation.csv")).unwrap(),
+        std::fs::read_to_string(out.join("actuation.csv")).unwrap(),
+    );
+    let (na, nb) = (a.lines().count(), b.lines().count());
+    assert!(nb > na / 3 && nb < na, "{nb} of {na} rows");
+    assert!(a.starts_with(&b), "not a prefix of the full record");
+    assert!(b.ends_with('\n'));
+    // Not an MCAP file: exit 2, the file named; nothing written.
+    let bad = rig.dir.join("notes.mcap");
+    std::fs::write(&bad, "not a recording\n").unwrap();
+    let bad_out = rig.dir.join("bad-csv");
+    let o = float(&[
+        "export",
+        bad.to_str().unwrap(),
+        "--out",
+        bad_out.to_str().unwrap(),
+    ]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("notes.mcap: not an MCAP file"));
+    assert!(!bad_out.exists());
+}

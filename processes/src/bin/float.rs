@@ -44,8 +44,18 @@ enum Cmd {
     },
     /// Draw the plots of an output folder (SVG and PNG).
     Plot {
-        /// Folder written by `float plan`.
+        /// Folder written by `float plan` or `float up`.
         dir: PathBuf,
+    },
+    /// Write a run's CSV files from its run.mcap (the MCAP is the source of truth); a
+    /// torn file gives every complete record and says where the damage starts.
+    Export {
+        /// The run's MCAP file.
+        mcap: PathBuf,
+        /// Output folder. Default: RUN-csv beside the file. The same rules as for
+        /// `float plan --out`.
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// Start the process set (plant or drivers, PSD acquisition, estimator, supervisor,
     /// actuator), run the scenario closed loop, stop cleanly, write a run folder.
@@ -143,6 +153,34 @@ fn folder_failure(e: FolderError) -> Failure {
     }
 }
 
+/// `float export`: the CSV folder of a run.mcap, with what it holds and any damage.
+fn cmd_export(mcap: &std::path::Path, out: Option<&std::path::Path>) -> Result<(), Failure> {
+    use float_processes::tools::export;
+    let out = out.map_or_else(|| export::default_out(mcap), std::path::Path::to_path_buf);
+    let e = export::export(mcap, &out).map_err(|e| {
+        if e.is_bad_input() {
+            bad_input(e)
+        } else {
+            runtime(e)
+        }
+    })?;
+    let total: u64 = e.messages.values().sum();
+    say!(
+        "float export: {} messages on {} channels -> {}",
+        total,
+        e.messages.len(),
+        e.dir.display()
+    );
+    if let Some((why, at)) = &e.damage {
+        eprintln!(
+            "float export: {} is damaged from about byte {at} ({why}); every complete record \
+             before it was exported",
+            mcap.display()
+        );
+    }
+    Ok(())
+}
+
 fn runtime(msg: impl ToString) -> Failure {
     Failure {
         code: 1,
@@ -197,6 +235,7 @@ fn main() -> ExitCode {
             synthesize,
             out,
         } => cmd_calibrate(&rig, points.as_deref(), synthesize, out.as_deref()),
+        Cmd::Export { mcap, out } => cmd_export(&mcap, out.as_deref()),
         Cmd::Plot { dir } => float_processes::tools::plot::plot(&dir)
             .map(|files| {
                 for f in files {

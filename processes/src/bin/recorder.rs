@@ -25,7 +25,10 @@ fn main() -> ExitCode {
             .run_dir
             .clone()
             .context("the recorder needs a run folder (--run-dir)")?;
-        let mut rec = Recorder::create(&dir, &p.scenario, &p.rig, p.args.restarted)?;
+        let sc_path = p.rig.resolve(&p.rig.scenario);
+        let sc_text = std::fs::read_to_string(&sc_path)
+            .with_context(|| format!("reading {}", sc_path.display()))?;
+        let mut rec = Recorder::create(&dir, &p.scenario, &sc_text, &p.rig, p.args.restarted)?;
         let n = &p.node;
         let plant_tick = n.subscriber(&topics::PLANT_TICK)?;
         let (psd, enc) = (n.reader(&topics::HW_PSD)?, n.reader(&topics::HW_ENCODERS)?);

@@ -23,24 +23,17 @@
 //! [`FLUSH_EVERY`]: a kill -9 of the recorder loses at most that much, which the
 //! restarted recorder reports as the gap in the ticks between its files.
 
+pub mod csv_out;
 pub mod mcap_out;
 pub mod rows;
 
 use std::collections::BTreeMap;
 use std::fs::File;
-use std::io::BufWriter;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use float_shared::boundary::{LogWriter, Record};
-use float_shared::model::Model;
-use float_shared::records::plan::write_shapes;
-use float_shared::records::{
-    ActuationRow, BodyRow, EstimateRow, EventRow, NozzleRow, PlantEventRow, TableError,
-    TableWriter, ThrustRow, ACTUATION, BODIES, ESTIMATES, EVENTS, NOZZLES, PLANT_EVENTS, SYSTEMS,
-    THRUST,
-};
-use float_shared::rig::timing::TickLog;
+use csv_out::CsvOut;
+use float_shared::records::TableError;
 use float_shared::rig::transport::type_name;
 use float_shared::rig::{RigConfig, PIPELINE};
 use float_shared::scenario::Scenario;
@@ -49,12 +42,15 @@ use float_shared::wire::{
     PsdFrame, RecorderProgress, ServoCommand, Stamp, StepLog, SupervisorCommand, SupervisorStatus,
     TickRecord, Truth, UnknownCode, ValveCommand,
 };
-use float_shared::world::body_names;
 use mcap_out::{Channel, McapError, McapOut};
 use serde::Serialize;
 
 /// The longest the recorder keeps records unwritten.
 pub const FLUSH_EVERY: Duration = Duration::from_millis(100);
+
+/// The metadata key of `run.mcap` under which the scenario file's text is kept (so
+/// `float export` can name the bodies and draw their shapes).
+pub const SCENARIO_KEY: &str = "scenario.toml";
 
 /// An error of the recorder: the run cannot be recorded (a full disk, an unwritable
 /// folder, a sample that cannot be encoded).
@@ -145,22 +141,9 @@ mod svc {
 /// The open records of a run.
 pub struct Recorder {
     dir: PathBuf,
-    model: Model,
-    names: Vec<String>,
     mcap: McapOut,
+    csv: CsvOut,
     services: Vec<Service>,
-    bodies: TableWriter<BodyRow>,
-    systems: TableWriter<BodyRow>,
-    thrust: TableWriter<ThrustRow>,
-    nozzles: TableWriter<NozzleRow>,
-    actuation: TableWriter<ActuationRow>,
-    estimates: TableWriter<EstimateRow>,
-    events: TableWriter<EventRow>,
-    plant_events: TableWriter<PlantEventRow>,
-    boundary: LogWriter<BufWriter<File>>,
-    timing: Vec<TickLog>,
-    /// The boundary's frames of the ticks not yet integrated (by tick).
-    pending: BTreeMap<u64, (Option<EncoderFrame>, Option<PsdFrame>)>,
     /// The plant ticks recorded whole (the next tick's number).
     ticks: u64,
     bytes: u64,
@@ -173,15 +156,17 @@ pub struct Recorder {
 impl Recorder {
     /// Opens the records of a run in `dir`: `run.mcap` (a restarted recorder: the next
     /// free `run.<n>.mcap`) and the CSV files (a restarted recorder appends to them).
+    /// `scenario_text` (the scenario file) is kept in the MCAP's metadata.
     pub fn create(
         dir: &Path,
         sc: &Scenario,
+        scenario_text: &str,
         rig: &RigConfig,
         restarted: bool,
     ) -> Result<Self, RecordError> {
-        let io = |path: PathBuf| move |source| RecordError::Io { path, source };
         let meta = BTreeMap::from([
             ("scenario".to_string(), sc.name.clone()),
+            (SCENARIO_KEY.to_string(), scenario_text.to_string()),
             (
                 "clock".to_string(),
                 format!("{:?}", rig.clock).to_lowercase(),
@@ -238,58 +223,12 @@ impl Recorder {
                 true,
             );
         }
-        macro_rules! table {
-            ($t:expr) => {
-                if restarted {
-                    $t.append(dir)?
-                } else {
-                    $t.create(dir)?
-                }
-            };
-        }
-        if !restarted {
-            write_shapes(&sc.model, dir)?;
-        }
-        let bpath = dir.join("boundary.bin");
-        let bfile = File::options()
-            .create(true)
-            .append(true)
-            .open(&bpath)
-            .map_err(io(bpath.clone()))?;
-        let fresh = bfile.metadata().map_err(io(bpath.clone()))?.len() == 0;
-        let boundary = if fresh {
-            LogWriter::new(BufWriter::with_capacity(64 * 1024, bfile))
-        } else {
-            Ok(LogWriter::appending(BufWriter::with_capacity(
-                64 * 1024,
-                bfile,
-            )))
-        }
-        .map_err(io(bpath))?;
-        let mut timing = Vec::new();
-        for p in PIPELINE {
-            timing.push(
-                TickLog::create(&rig.timing, Some(dir), p)
-                    .map_err(io(dir.join(format!("timing_{p}.bin"))))?,
-            );
-        }
+        let csv = CsvOut::create(dir, &sc.model, &rig.timing, restarted)?;
         let mut r = Self {
             dir: dir.to_path_buf(),
-            names: body_names(&sc.model),
-            model: sc.model.clone(),
             mcap,
+            csv,
             services,
-            bodies: table!(BODIES),
-            systems: table!(SYSTEMS),
-            thrust: table!(THRUST),
-            nozzles: table!(NOZZLES),
-            actuation: table!(ACTUATION),
-            estimates: table!(ESTIMATES),
-            events: table!(EVENTS),
-            plant_events: table!(PLANT_EVENTS),
-            boundary,
-            timing,
-            pending: BTreeMap::new(),
             ticks: 0,
             bytes: 0,
             last_flush: Instant::now(),
@@ -351,17 +290,17 @@ impl Recorder {
         Ok(())
     }
 
-    /// A raw PSD frame (the boundary; in `boundary.bin` once its tick is integrated).
+    /// A raw PSD frame (the boundary).
     pub fn psd(&mut self, f: &PsdFrame, now_ns: u64) -> Result<(), RecordError> {
         self.log(svc::PSD, f, f.stamp, Some(f.stamp.tick), now_ns)?;
-        self.pending.entry(f.stamp.tick).or_default().1 = Some(*f);
+        self.csv.psd(f);
         Ok(())
     }
 
-    /// An encoder frame (the boundary; in `boundary.bin` once its tick is integrated).
+    /// An encoder frame (the boundary).
     pub fn encoders(&mut self, f: &EncoderFrame, now_ns: u64) -> Result<(), RecordError> {
         self.log(svc::ENC, f, f.stamp, Some(f.stamp.tick), now_ns)?;
-        self.pending.entry(f.stamp.tick).or_default().0 = Some(*f);
+        self.csv.encoders(f);
         Ok(())
     }
 
@@ -383,7 +322,7 @@ impl Recorder {
     /// An estimate: `estimates.csv`.
     pub fn estimate(&mut self, e: &Estimate, now_ns: u64) -> Result<(), RecordError> {
         self.log(svc::STATE, e, e.stamp, Some(e.stamp.tick), now_ns)?;
-        Ok(self.estimates.write(&rows::estimate(e))?)
+        self.csv.estimate(e)
     }
 
     /// The supervisor's command.
@@ -404,38 +343,15 @@ impl Recorder {
     /// The ground truth at a tick: `bodies.csv`, `systems.csv`.
     pub fn truth(&mut self, t: &Truth, now_ns: u64) -> Result<(), RecordError> {
         self.log(svc::TRUTH, t, t.stamp, Some(t.stamp.tick), now_ns)?;
-        for r in rows::bodies(t, &self.names) {
-            self.bodies.write(&r)?;
-        }
-        for r in rows::systems(t) {
-            self.systems.write(&r)?;
-        }
-        Ok(())
+        self.csv.truth(t)
     }
 
-    /// What the plant applied and integrated over a tick: `thrust.csv`, `nozzles.csv`,
-    /// `actuation.csv`, the actuation in `boundary.bin`. The tick is then recorded whole
-    /// (the plant publishes this last).
+    /// What the plant applied and integrated over a tick (`thrust.csv`, `nozzles.csv`,
+    /// `actuation.csv`, the tick in `boundary.bin`). The tick is then recorded whole (the
+    /// plant publishes this last).
     pub fn plant_tick(&mut self, p: &PlantTick, now_ns: u64) -> Result<(), RecordError> {
         self.log(svc::PLANT_TICK, p, p.stamp, Some(p.stamp.tick), now_ns)?;
-        self.thrust.write(&rows::thrust(p))?;
-        self.nozzles.write(&rows::nozzles(p))?;
-        self.actuation.write(&rows::actuation(p))?;
-        // The tick in `boundary.bin` in the plant's order, whatever order the samples
-        // came in: its frames, then the commands applied (a lockstep run's log is the
-        // same bytes every time). Frames of older ticks never integrated are dropped
-        // here (they are in `run.mcap`).
-        let k = p.stamp.tick;
-        let (enc, psd) = self.pending.remove(&k).unwrap_or_default();
-        self.pending = self.pending.split_off(&k);
-        if let Some(e) = enc {
-            self.boundary_record(&Record::Encoders(e))?;
-        }
-        if let Some(f) = psd {
-            self.boundary_record(&Record::Psd(f))?;
-        }
-        self.boundary_record(&Record::Servos(p.servos))?;
-        self.boundary_record(&Record::Valves(p.valves))?;
+        self.csv.plant_tick(p)?;
         self.ticks = self.ticks.max(p.stamp.tick + 1);
         Ok(())
     }
@@ -443,21 +359,13 @@ impl Recorder {
     /// A plant event: `plant_events.csv`.
     pub fn plant_event(&mut self, e: &PlantEventMsg, now_ns: u64) -> Result<(), RecordError> {
         self.log(svc::PLANT_EVENTS, e, e.stamp, Some(e.stamp.tick), now_ns)?;
-        let row = rows::plant_event(e, &self.model).map_err(|source| RecordError::Code {
-            service: services::PLANT_EVENTS,
-            source,
-        })?;
-        Ok(self.plant_events.write(&row)?)
+        self.csv.plant_event(e)
     }
 
     /// A line of the supervisor's step log: `events.csv`.
     pub fn step_log(&mut self, l: &StepLog, now_ns: u64) -> Result<(), RecordError> {
         self.log(svc::STEP_LOG, l, l.stamp, Some(l.stamp.tick), now_ns)?;
-        let row = rows::event(l).map_err(|source| RecordError::Code {
-            service: services::STEP_LOG,
-            source,
-        })?;
-        Ok(self.events.write(&row)?)
+        self.csv.step_log(l)
     }
 
     /// The health of process `p` (an index into [`PIPELINE`]).
@@ -480,18 +388,7 @@ impl Recorder {
             Some(r.tick),
             now_ns,
         )?;
-        let path = self.dir.join(format!("timing_{}.bin", PIPELINE[p]));
-        self.timing[p]
-            .push(r)
-            .map_err(|source| RecordError::Io { path, source })
-    }
-
-    fn boundary_record(&mut self, r: &Record) -> Result<(), RecordError> {
-        let path = &self.dir;
-        self.boundary.write(r).map_err(|source| RecordError::Io {
-            path: path.join("boundary.bin"),
-            source,
-        })
+        self.csv.timing(p, r)
     }
 
     /// Flushes if the last flush is [`FLUSH_EVERY`] old; returns whether it did.
@@ -507,30 +404,11 @@ impl Recorder {
     /// flushed.
     pub fn flush(&mut self) -> Result<(), RecordError> {
         self.mcap.flush()?;
-        self.bodies.flush()?;
-        self.systems.flush()?;
-        self.thrust.flush()?;
-        self.nozzles.flush()?;
-        self.actuation.flush()?;
-        self.estimates.flush()?;
-        self.events.flush()?;
-        self.plant_events.flush()?;
-        let dir = &self.dir;
-        self.boundary.flush().map_err(|source| RecordError::Io {
-            path: dir.join("boundary.bin"),
-            source,
-        })?;
-        for (t, p) in self.timing.iter_mut().zip(PIPELINE) {
-            t.flush().map_err(|source| RecordError::Io {
-                path: dir.join(format!("timing_{p}.bin")),
-                source,
-            })?;
-        }
+        self.csv.flush()?;
         self.last_flush = Instant::now();
         self.flushed_ns = float_shared::rig::sys::now_ns();
         Ok(())
     }
-
     /// Completes the records: flushes, finishes `run.mcap` (its summary and footer) and
     /// writes (or, restarted, appends to) `recording.toml`.
     pub fn finish(&mut self) -> Result<(), RecordError> {
