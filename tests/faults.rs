@@ -4,7 +4,8 @@
 //! - kill -9 of each process at a seeded point of the L assembly: the time from the kill
 //!   to every valve closed and every joint held (from the plant's `actuation.csv`), whether
 //!   the run recovered (restart policy) or stopped safely (stop policy), the records
-//!   complete up to the fault, nothing left behind;
+//!   complete up to the fault, nothing left behind; kill -9 of the recorder: restarted,
+//!   the gap it reports is the only one in the files, no torn row or record;
 //! - SIGSTOP of a process for longer than its deadline (realtime clock), then SIGCONT;
 //! - PSD faults injected by the plant: one bulb lost for a second, all bulbs lost for a
 //!   second, an outlier burst;
@@ -340,6 +341,92 @@ fn kill_9_of_the_plant() {
 #[test]
 fn kill_9_of_the_psd_acquisition() {
     println!("{}", kill_case("psd", "psd", pick(12, 300, 9300)));
+}
+
+/// kill -9 of the recorder mid-run (lockstep): `float up` restarts it and the run
+/// completes; every file holds every tick but the gap the restarted recorder reports
+/// (what the dead one had not written out, and the ticks until the new one took over);
+/// no torn row or record is left in the files it continued; the dead recorder's
+/// `run.mcap` exports up to its damage, the new one's `run.1.mcap` is whole.
+#[test]
+fn kill_9_of_the_recorder() {
+    let rig = lockstep_rig("kill-recorder", "");
+    let (dir, mut child) = rig.spawn_up("run", &["--max-wall", "300"]);
+    assert!(
+        wait_for_tick(
+            &dir,
+            pick(13, 300, 9300),
+            &mut child,
+            Duration::from_secs(120)
+        ),
+        "the run did not get going: {}",
+        std::fs::read_to_string(rig.dir.join("run.out")).unwrap_or_default()
+    );
+    let pid = rig.pid_of("recorder").expect("recorder not running");
+    signal(pid, "KILL");
+    let code = wait_end(&mut child, Duration::from_secs(240));
+    let out = std::fs::read_to_string(rig.dir.join("run.out")).unwrap_or_default();
+    rig.assert_clean();
+    assert_eq!(code, Some(0), "{out}");
+    assert!(out.contains("recorder died (killed by signal 9)"), "{out}");
+    let s = summary(&dir);
+    assert_eq!(s["outcome"].as_str(), Some("done"), "{out}");
+    assert_eq!(f(&s, &["restarts", "count"]), 1.0);
+    // The killed recorder wrote no recording.toml; the restarted one its table and gap.
+    let rec: toml::Table = std::fs::read_to_string(dir.join("recording.toml"))
+        .unwrap()
+        .parse()
+        .unwrap();
+    let parts = rec["recording"].as_array().unwrap();
+    assert_eq!(parts.len(), 1);
+    let part = parts[0].as_table().unwrap();
+    assert_eq!(part["restarted"].as_bool(), Some(true));
+    assert_eq!(part["file"].as_str(), Some("run.1.mcap"));
+    let gap = part["gap"].as_table().expect("no gap reported");
+    let after = gap["after_tick"].as_integer().unwrap() as u64;
+    let resumed = gap["resumed_tick"].as_integer().unwrap() as u64;
+    let missing = gap["missing_ticks"].as_integer().unwrap() as u64;
+    assert_eq!(missing, resumed - after - 1);
+    // actuation.csv parses row by row (no torn row): contiguous but for that gap.
+    let act = actuation(&dir);
+    let mut jumps = Vec::new();
+    for w in act.windows(2) {
+        if w[1].tick != w[0].tick + 1 {
+            jumps.push((w[0].tick, w[1].tick));
+        }
+    }
+    assert_eq!(act[0].tick, 0);
+    if missing > 0 {
+        assert_eq!(jumps, [(after, resumed)]);
+    } else {
+        assert!(jumps.is_empty(), "{jumps:?}");
+    }
+    // The boundary log parses whole: a record torn by the kill was cut.
+    let log = float_shared::boundary::read(&dir.join("boundary.bin")).unwrap();
+    assert!(log.len() as u64 >= 4 * (act.len() as u64));
+    // The dead recorder's MCAP: every complete record up to the damage; the new one whole.
+    let x = float(&[
+        "export",
+        dir.join("run.mcap").to_str().unwrap(),
+        "--out",
+        rig.dir.join("x0").to_str().unwrap(),
+    ]);
+    assert!(x.status.success(), "{}", String::from_utf8_lossy(&x.stderr));
+    assert!(String::from_utf8_lossy(&x.stderr).contains("damaged from about byte"));
+    let y = float(&[
+        "export",
+        dir.join("run.1.mcap").to_str().unwrap(),
+        "--out",
+        rig.dir.join("x1").to_str().unwrap(),
+    ]);
+    assert!(y.status.success(), "{}", String::from_utf8_lossy(&y.stderr));
+    assert!(!String::from_utf8_lossy(&y.stderr).contains("damaged"));
+    println!(
+        "kill -9 of the recorder after tick {after}: restarted, {missing} ticks missing \
+         ({:.2} s of the run), recorded again from tick {resumed}; run.mcap exported up to \
+         its damage, run.1.mcap whole",
+        missing as f64 * 0.01
+    );
 }
 
 #[test]

@@ -152,6 +152,53 @@ pub enum LogError {
     Io(String),
 }
 
+/// Truncates the log at `path` after its last whole, valid record (a record torn or
+/// damaged by a kill of its writer, and anything after it, is cut), so a restarted
+/// writer appends to a log that parses. Streams the file; returns the bytes cut.
+pub fn repair(path: &std::path::Path) -> std::io::Result<u64> {
+    use std::io::{BufReader, Read};
+    let f = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .open(path)?;
+    let len = f.metadata()?.len();
+    let mut r = BufReader::with_capacity(64 * 1024, &f);
+    let mut magic = [0u8; 8];
+    if len < MAGIC.len() as u64 || r.read_exact(&mut magic).is_err() || magic != *MAGIC {
+        // Not even the magic: start the log again.
+        f.set_len(0)?;
+        return Ok(len);
+    }
+    let mut good = MAGIC.len() as u64;
+    let mut buf = Vec::new();
+    loop {
+        let mut head = [0u8; 5];
+        if r.read_exact(&mut head).is_err() {
+            break;
+        }
+        let n = u32::from_le_bytes([head[1], head[2], head[3], head[4]]) as usize;
+        if !(1..=4).contains(&head[0]) || n > 4096 {
+            break;
+        }
+        buf.resize(n + 4, 0);
+        if r.read_exact(&mut buf).is_err() {
+            break;
+        }
+        let mut crc = crc32fast::Hasher::new();
+        crc.update(&head);
+        crc.update(&buf[..n]);
+        if crc.finalize().to_le_bytes() != buf[n..] {
+            break;
+        }
+        good += 5 + n as u64 + 4;
+    }
+    drop(r);
+    if good < len {
+        f.set_len(good)?;
+    }
+    Ok(len - good)
+}
+
 /// Parses a whole log from bytes.
 pub fn parse(bytes: &[u8]) -> Result<Vec<Record>, LogError> {
     if bytes.len() < MAGIC.len() || &bytes[..MAGIC.len()] != MAGIC {
@@ -229,6 +276,47 @@ mod tests {
         let back = parse(&v).unwrap();
         p.stamp.sent_ns = 0;
         assert_eq!(back, vec![Record::Psd(p), Record::Valves(c)]);
+    }
+
+    #[test]
+    fn repair_cuts_a_torn_tail_at_every_length_and_keeps_every_whole_record() {
+        let mut v = Vec::new();
+        let mut w = LogWriter::new(&mut v).unwrap();
+        let mut ends = vec![MAGIC.len()];
+        for t in 0..3 {
+            let mut e = EncoderFrame::default();
+            e.stamp.tick = t;
+            w.write(&Record::Encoders(e)).unwrap();
+            let mut c = ValveCommand::default();
+            c.stamp.tick = t;
+            w.write(&Record::Valves(c)).unwrap();
+        }
+        let full = parse(&v).unwrap();
+        let mut at = MAGIC.len();
+        for r in &full {
+            let n = match r {
+                Record::Encoders(x) => bytes_of(x).len(),
+                Record::Valves(x) => bytes_of(x).len(),
+                _ => unreachable!(),
+            };
+            at += 5 + n + 4;
+            ends.push(at);
+        }
+        let path = std::env::temp_dir().join(format!("float-repair-{}.bin", std::process::id()));
+        for cut in 0..=v.len() {
+            std::fs::write(&path, &v[..cut]).unwrap();
+            repair(&path).unwrap();
+            let kept = std::fs::read(&path).unwrap();
+            let whole = ends.iter().filter(|e| **e <= cut).count();
+            match whole {
+                0 => assert!(kept.is_empty(), "cut {cut}"),
+                k => {
+                    assert_eq!(kept.len(), ends[k - 1], "cut {cut}");
+                    assert_eq!(parse(&kept).unwrap(), full[..k - 1], "cut {cut}");
+                }
+            }
+        }
+        let _ = std::fs::remove_file(&path);
     }
 
     #[test]

@@ -47,6 +47,19 @@ fn main() -> ExitCode {
             health.push(n.reader(&topics::health(name))?);
             timing.push(n.reader(&topics::timing(name))?);
         }
+        if p.args.restarted {
+            // The plant's tick now: a lockstep plant must not wait for the ticks the
+            // recorder that died had not recorded (they are the gap).
+            let plant = n.reader(&topics::health("plant"))?;
+            let t0 = std::time::Instant::now();
+            while t0.elapsed() < Duration::from_millis(200) {
+                if let Some(h) = plant.latest()? {
+                    rec.resume_at(h.stamp.tick);
+                    break;
+                }
+                std::thread::sleep(Duration::from_millis(2));
+            }
+        }
         let progress = n.publisher(&topics::RECORDER)?;
         progress.send(rec.progress(now_ns()))?;
         p.set_health(HealthState::Ready, "recording")?;
@@ -101,6 +114,13 @@ fn main() -> ExitCode {
         // `float up` stops the recorder last: what is left in the buffers is the end.
         drain(&mut rec)?;
         rec.finish()?;
+        if let Some(g) = rec.gap() {
+            eprintln!(
+                "recorder: restarted; {} ticks missing from tick {:?} (t = {:?} s) to tick {} \
+                 (t = {:.3} s)",
+                g.missing_ticks, g.after_tick, g.after_t, g.resumed_tick, g.resumed_t
+            );
+        }
         progress.send(rec.progress(now_ns()))?;
         let (samples, lost) = {
             let s = rec.progress(0);

@@ -130,11 +130,56 @@ impl<R: Serialize + DeserializeOwned> Table<R> {
         let path = self.path(dir);
         let f = std::fs::OpenOptions::new()
             .create(true)
+            .read(true)
             .append(true)
             .open(&path)
             .map_err(|e| TableError::io(&path, e))?;
+        cut_torn_line(&f).map_err(|e| TableError::io(&path, e))?;
         let empty = f.metadata().map_err(|e| TableError::io(&path, e))?.len() == 0;
         TableWriter::new(f, path, self.header, empty)
+    }
+
+    /// The last data row of the file in `dir` (a torn last line ignored); `None` if there
+    /// is none. Reads only the file's tail.
+    pub fn last_row(&self, dir: &Path) -> Result<Option<R>, TableError>
+    where
+        R: DeserializeOwned,
+    {
+        use std::io::{Read, Seek, SeekFrom};
+        let path = self.path(dir);
+        let mut f = File::open(&path).map_err(|e| TableError::io(&path, e))?;
+        let len = f.metadata().map_err(|e| TableError::io(&path, e))?.len();
+        let from = len.saturating_sub(64 * 1024);
+        f.seek(SeekFrom::Start(from))
+            .map_err(|e| TableError::io(&path, e))?;
+        let mut tail = Vec::new();
+        f.read_to_end(&mut tail)
+            .map_err(|e| TableError::io(&path, e))?;
+        let Some(end) = tail.iter().rposition(|b| *b == b'\n') else {
+            return Ok(None);
+        };
+        let start = tail[..end]
+            .iter()
+            .rposition(|b| *b == b'\n')
+            .map_or(0, |i| i + 1);
+        if from == 0 && start == 0 {
+            return Ok(None); // only the header
+        }
+        let line = &tail[start..=end];
+        let mut rd = csv::ReaderBuilder::new()
+            .has_headers(false)
+            .from_reader(line);
+        let mut rec = csv::StringRecord::new();
+        match rd.read_record(&mut rec) {
+            Ok(true) => {
+                let hdr = csv::StringRecord::from(self.header.to_vec());
+                rec.deserialize(Some(&hdr))
+                    .map(Some)
+                    .map_err(|e| csv_io(&path, e))
+            }
+            Ok(false) => Ok(None),
+            Err(e) => Err(csv_io(&path, e)),
+        }
     }
 
     /// A writer of rows into any byte sink (the header written first).
@@ -246,6 +291,31 @@ impl<R: Serialize + DeserializeOwned> Table<R> {
     }
 }
 
+/// Truncates `f` after its last newline: a row torn by a kill of its writer is dropped
+/// before more rows are appended (else the next row would continue the torn one).
+fn cut_torn_line(f: &File) -> std::io::Result<()> {
+    use std::io::{Read, Seek, SeekFrom};
+    let len = f.metadata()?.len();
+    if len == 0 {
+        return Ok(());
+    }
+    let mut r = f;
+    let from = len.saturating_sub(64 * 1024);
+    r.seek(SeekFrom::Start(from))?;
+    let mut tail = Vec::new();
+    r.read_to_end(&mut tail)?;
+    let keep = match tail.iter().rposition(|b| *b == b'\n') {
+        Some(i) => from + i as u64 + 1,
+        None if from == 0 => 0,
+        // A last line of more than 64 KiB: no row of ours is that long; leave it.
+        None => len,
+    };
+    if keep < len {
+        f.set_len(keep)?;
+    }
+    Ok(())
+}
+
 /// Writes the rows of one table.
 pub struct TableWriter<R, W: Write = File> {
     inner: csv::Writer<W>,
@@ -287,5 +357,56 @@ impl<R: Serialize, W: Write> TableWriter<R, W> {
         self.inner
             .flush()
             .map_err(|e| TableError::io(&self.path, e))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::records::{ActuationRow, ACTUATION};
+
+    fn row(tick: u64) -> ActuationRow {
+        ActuationRow {
+            tick,
+            t: tick as f64 * 0.01,
+            cmd_tick: tick,
+            fresh: 1,
+            safe: 0,
+            valves_open_s: 0.5,
+            joints_held: 0,
+        }
+    }
+
+    /// A writer killed mid-row leaves a torn last line: appending cuts it, so the next
+    /// row starts a line of its own, and `last_row` sees the last whole row.
+    #[test]
+    fn append_cuts_a_torn_last_row_and_last_row_reads_the_tail() {
+        let dir = std::env::temp_dir().join(format!("float-table-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut w = ACTUATION.create(&dir).unwrap();
+        w.flush().unwrap();
+        assert_eq!(ACTUATION.last_row(&dir).unwrap(), None, "only the header");
+        for k in 0..3 {
+            w.write(&row(k)).unwrap();
+        }
+        w.flush().unwrap();
+        drop(w);
+        let path = ACTUATION.path(&dir);
+        let mut text = std::fs::read_to_string(&path).unwrap();
+        text.push_str("3,0.03,3,1"); // torn
+        std::fs::write(&path, &text).unwrap();
+        assert_eq!(ACTUATION.last_row(&dir).unwrap(), Some(row(2)));
+        let mut w = ACTUATION.append(&dir).unwrap();
+        w.write(&row(3)).unwrap();
+        w.flush().unwrap();
+        let mut got = Vec::new();
+        ACTUATION
+            .for_each(&dir, |r, _| {
+                got.push(r.tick);
+                Ok(())
+            })
+            .unwrap();
+        assert_eq!(got, [0, 1, 2, 3]);
+        let _ = std::fs::remove_dir_all(&dir);
     }
 }

@@ -36,7 +36,12 @@ impl TickLog {
             .create(true)
             .append(true)
             .open(&path)?;
-        let empty = f.metadata()?.len() == 0;
+        // A record torn by a kill of the writer is cut before appending.
+        let len = f.metadata()?.len();
+        if len > 8 && (len - 8) % 48 != 0 {
+            f.set_len(len - (len - 8) % 48)?;
+        }
+        let empty = len == 0;
         let mut out = std::io::BufWriter::with_capacity(64 * 1024, f);
         if empty {
             out.write_all(TICK_MAGIC)?;

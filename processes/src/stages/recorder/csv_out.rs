@@ -66,6 +66,10 @@ impl CsvOut {
             write_shapes(model, dir)?;
         }
         let bpath = dir.join("boundary.bin");
+        if append && bpath.exists() {
+            // What a killed recorder tore at the end is cut, so the log parses whole.
+            float_shared::boundary::repair(&bpath).map_err(io(bpath.clone()))?;
+        }
         let bfile = File::options()
             .create(true)
             .append(true)

@@ -33,7 +33,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use csv_out::CsvOut;
-use float_shared::records::TableError;
+use float_shared::records::{TableError, ACTUATION};
 use float_shared::rig::transport::type_name;
 use float_shared::rig::{RigConfig, PIPELINE};
 use float_shared::scenario::Scenario;
@@ -151,6 +151,26 @@ pub struct Recorder {
     flushed_ns: u64,
     /// Whether this recorder was started again after one died (it appends).
     restarted: bool,
+    /// Restarted: the last tick the files held (tick, t) and, once the first tick comes,
+    /// the gap.
+    resumed_after: Option<(u64, f64)>,
+    gap: Option<Gap>,
+}
+
+/// The ticks a restarted recorder found missing between the files it continued and the
+/// first tick it recorded: what the recorder that died had not written out.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Gap {
+    /// The last tick in the files before the restart (none: the files had no tick).
+    pub after_tick: Option<u64>,
+    /// Its time (s).
+    pub after_t: Option<f64>,
+    /// The first tick recorded after the restart.
+    pub resumed_tick: u64,
+    /// Its time (s).
+    pub resumed_t: f64,
+    /// Ticks missing in between.
+    pub missing_ticks: u64,
 }
 
 impl Recorder {
@@ -223,6 +243,10 @@ impl Recorder {
                 true,
             );
         }
+        let resumed_after = match restarted && ACTUATION.path(dir).exists() {
+            true => ACTUATION.last_row(dir)?.map(|r| (r.tick, r.t)),
+            false => None,
+        };
         let csv = CsvOut::create(dir, &sc.model, &rig.timing, restarted)?;
         let mut r = Self {
             dir: dir.to_path_buf(),
@@ -234,9 +258,22 @@ impl Recorder {
             last_flush: Instant::now(),
             flushed_ns: 0,
             restarted,
+            resumed_after,
+            gap: None,
         };
         r.flush()?;
         Ok(r)
+    }
+
+    /// A restarted recorder: the plant's tick now (from its health), so the lockstep
+    /// plant does not wait for ticks no recorder will ever record.
+    pub fn resume_at(&mut self, tick: u64) {
+        self.ticks = self.ticks.max(tick);
+    }
+
+    /// The gap a restarted recorder found (after its first tick).
+    pub fn gap(&self) -> Option<Gap> {
+        self.gap
     }
 
     /// The run folder.
@@ -352,6 +389,17 @@ impl Recorder {
     pub fn plant_tick(&mut self, p: &PlantTick, now_ns: u64) -> Result<(), RecordError> {
         self.log(svc::PLANT_TICK, p, p.stamp, Some(p.stamp.tick), now_ns)?;
         self.csv.plant_tick(p)?;
+        if self.restarted && self.gap.is_none() {
+            let k = p.stamp.tick;
+            let after = self.resumed_after;
+            self.gap = Some(Gap {
+                after_tick: after.map(|a| a.0),
+                after_t: after.map(|a| a.1),
+                resumed_tick: k,
+                resumed_t: p.t_s,
+                missing_ticks: after.map_or(k, |(a, _)| k.saturating_sub(a + 1)),
+            });
+        }
         self.ticks = self.ticks.max(p.stamp.tick + 1);
         Ok(())
     }
@@ -442,6 +490,8 @@ impl Recorder {
             restarted: bool,
             ticks: u64,
             bytes: u64,
+            #[serde(skip_serializing_if = "Option::is_none")]
+            gap: Option<Gap>,
             services: BTreeMap<&'a str, &'a ServiceStats>,
         }
         let f = File {
@@ -455,6 +505,7 @@ impl Recorder {
                 restarted: self.restarted,
                 ticks: self.ticks,
                 bytes: self.bytes,
+                gap: self.gap,
                 services: self.services().collect(),
             }],
         };
