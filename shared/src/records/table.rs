@@ -362,7 +362,6 @@ impl<R: Serialize, W: Write> TableWriter<R, W> {
 
 #[cfg(test)]
 mod tests {
-    use super::*;
     use crate::records::{ActuationRow, ACTUATION};
 
     fn row(tick: u64) -> ActuationRow {
