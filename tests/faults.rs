@@ -5,7 +5,8 @@
 //!   to every valve closed and every joint held (from the plant's `actuation.csv`), whether
 //!   the run recovered (restart policy) or stopped safely (stop policy), the records
 //!   complete up to the fault, nothing left behind; kill -9 of the recorder: restarted,
-//!   the gap it reports is the only one in the files, no torn row or record;
+//!   the gap it reports is the only one in the files, no torn row or record; a full disk
+//!   under the recorder: the run stops in order, exit 1 with the reason;
 //! - SIGSTOP of a process for longer than its deadline (realtime clock), then SIGCONT;
 //! - PSD faults injected by the plant: one bulb lost for a second, all bulbs lost for a
 //!   second, an outlier burst;
@@ -427,6 +428,59 @@ fn kill_9_of_the_recorder() {
          its damage, run.1.mcap whole",
         missing as f64 * 0.01
     );
+}
+
+/// A full disk (the recorder's files limited by `[recorder] max_file_bytes`, so a write
+/// fails with EFBIG as it would with ENOSPC): the recorder reports it and dies, `float up`
+/// stops the run in order (the supervisor first: the actuator holds safe) and exits 1
+/// with the reason; the recorder is not restarted (it reported its failure).
+#[test]
+fn the_recorder_on_a_full_disk_stops_the_run_safely() {
+    let rig = lockstep_rig("disk-full", "[recorder]\nmax_file_bytes = 3000000");
+    let (dir, mut child) = rig.spawn_up("run", &["--max-wall", "300"]);
+    let code = wait_end(&mut child, Duration::from_secs(240));
+    let out = std::fs::read_to_string(rig.dir.join("run.out")).unwrap_or_default();
+    rig.assert_clean();
+    assert_eq!(code, Some(1), "{out}");
+    assert!(out.contains("recorder died"), "{out}");
+    assert!(out.contains("File too large"), "the reason: {out}");
+    let s = summary(&dir);
+    assert_eq!(s["outcome"].as_str(), Some("died"));
+    assert!(s["detail"]
+        .as_str()
+        .unwrap()
+        .contains("run.mcap: File too large"));
+    assert_eq!(f(&s, &["restarts", "count"]), 0.0);
+    let order: Vec<&str> = s["processes"]["stop_order"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    assert_eq!(
+        order,
+        [
+            "supervisor",
+            "estimator",
+            "psd",
+            "actuator",
+            "plant",
+            "recorder"
+        ]
+    );
+    for p in ["supervisor", "estimator", "psd", "actuator", "plant"] {
+        assert_eq!(
+            s["processes"][p]["exit"].as_str(),
+            Some("exit code 0"),
+            "{p}"
+        );
+    }
+    // Nothing was written past the limit.
+    for e in std::fs::read_dir(&dir).unwrap() {
+        let len = e.unwrap().metadata().unwrap().len();
+        assert!(len <= 3_000_000);
+    }
+    println!("full disk: {}", s["detail"].as_str().unwrap());
 }
 
 #[test]

@@ -408,7 +408,18 @@ fn cmd_up(
             code: 130,
             msg: format!("interrupted; run folder {}", dir.display()),
         }),
-        o => Err(runtime(format!("{o:?}; run folder {}", dir.display()))),
+        Outcome::Failed(why) => Err(runtime(format!(
+            "the supervisor failed: {why}; run folder {}",
+            dir.display()
+        ))),
+        Outcome::Died(name, how) => Err(runtime(format!(
+            "{name} died ({how}); the run stopped safely; run folder {}",
+            dir.display()
+        ))),
+        Outcome::TimedOut => Err(runtime(format!(
+            "the wall-time limit passed; run folder {}",
+            dir.display()
+        ))),
     }
 }
 

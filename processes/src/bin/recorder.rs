@@ -28,6 +28,9 @@ fn main() -> ExitCode {
         let sc_path = p.rig.resolve(&p.rig.scenario);
         let sc_text = std::fs::read_to_string(&sc_path)
             .with_context(|| format!("reading {}", sc_path.display()))?;
+        if let Some(b) = p.rig.recorder.max_file_bytes {
+            float_shared::rig::sys::limit_file_size(b)?;
+        }
         let mut rec = Recorder::create(&dir, &p.scenario, &sc_text, &p.rig, p.args.restarted)?;
         let n = &p.node;
         let plant_tick = n.subscriber(&topics::PLANT_TICK)?;

@@ -334,6 +334,16 @@ impl Default for Processes {
     }
 }
 
+/// The recorder's settings (`[recorder]`).
+#[derive(Debug, Clone, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RecorderConfig {
+    /// The largest file the recorder may write (bytes; none: no limit but the disk's).
+    /// A write past it fails as on a full disk: the recorder reports it and `float up`
+    /// stops the run safely. A disk budget per file, and how the tests fill a disk.
+    pub max_file_bytes: Option<u64>,
+}
+
 /// The processes of the set, in pipeline order: the order a CPU list of
 /// [`TimingConfig::placement`] is applied in.
 pub const PIPELINE: [&str; 5] = ["plant", "psd", "estimator", "supervisor", "actuator"];
@@ -582,6 +592,9 @@ pub struct RigConfig {
     /// Launch settings.
     #[serde(default)]
     pub processes: Processes,
+    /// The recorder's settings.
+    #[serde(default)]
+    pub recorder: RecorderConfig,
     /// Wait strategy, CPU placement, per-tick timing records.
     #[serde(default)]
     pub timing: TimingConfig,
@@ -651,6 +664,14 @@ impl RigConfig {
         pos(self.control_rate_hz, "control_rate_hz", &mut out);
         pos(self.physics_rate_hz, "physics_rate_hz", &mut out);
         pos(self.lockstep_timeout_ms, "lockstep_timeout_ms", &mut out);
+        if let Some(b) = self.recorder.max_file_bytes {
+            if b < 65_536 {
+                out.push(format!(
+                    "recorder.max_file_bytes: must be at least 65536 (got {b}): the files' \
+                     headers and first chunk need that much"
+                ));
+            }
+        }
         if self.control_rate_hz.is_finite()
             && self.physics_rate_hz.is_finite()
             && self.control_rate_hz > 0.0

@@ -148,6 +148,25 @@ pub fn allowed_cpus() -> Vec<usize> {
         .collect()
 }
 
+/// Limits every file the process writes to `bytes` (`RLIMIT_FSIZE`): a write past it
+/// fails with `EFBIG` ("File too large"), as on a full disk, instead of the default
+/// `SIGXFSZ` that would kill the process (it is ignored here, so the writer reports it).
+pub fn limit_file_size(bytes: u64) -> Result<(), SysError> {
+    // SAFETY: ignoring a signal and setting a resource limit of the calling process.
+    let r = unsafe {
+        if libc::signal(libc::SIGXFSZ, libc::SIG_IGN) == libc::SIG_ERR {
+            -1
+        } else {
+            let lim = libc::rlimit {
+                rlim_cur: bytes as libc::rlim_t,
+                rlim_max: bytes as libc::rlim_t,
+            };
+            libc::setrlimit(libc::RLIMIT_FSIZE, &lim)
+        }
+    };
+    check(r, || format!("limit files to {bytes} bytes"))
+}
+
 /// Pins the calling thread to `cpu` (threads it starts later inherit it).
 pub fn pin_to_cpu(cpu: usize) -> Result<(), SysError> {
     if cpu >= libc::CPU_SETSIZE as usize {

@@ -24,12 +24,12 @@ use serde::Serialize;
 #[derive(Debug, thiserror::Error)]
 pub enum McapError {
     /// The file could not be created or written.
-    #[error("{path}: {source}")]
+    #[error("{path}: {}", cause(error))]
     Write {
         /// The file.
         path: PathBuf,
-        /// Why.
-        source: mcap::McapError,
+        /// Why (the root cause shown, not chained: the message must fit a health).
+        error: mcap::McapError,
     },
     /// A sample could not be encoded as JSON.
     #[error("{service}: cannot encode a sample: {source}")]
@@ -39,6 +39,15 @@ pub enum McapError {
         /// Why.
         source: serde_json::Error,
     },
+}
+
+/// The root cause of an MCAP error: the OS's message for an I/O error ("File too large",
+/// "No space left on device"), short enough for a health message.
+fn cause(e: &mcap::McapError) -> String {
+    match e {
+        mcap::McapError::Io(io) => io.to_string(),
+        e => e.to_string(),
+    }
 }
 
 /// A channel of `run.mcap`.
@@ -67,7 +76,7 @@ impl McapOut {
         let path = dir.join(file);
         let err = |source| McapError::Write {
             path: path.clone(),
-            source,
+            error: source,
         };
         let f = File::options()
             .write(true)
@@ -114,14 +123,14 @@ impl McapOut {
             .add_schema(type_name, "jsonschema", &schema)
             .map_err(|source| McapError::Write {
                 path: self.path.clone(),
-                source,
+                error: source,
             })?;
         let out = self.writer()?;
         let id = out
             .add_channel(sid, service, "json", &BTreeMap::new())
             .map_err(|source| McapError::Write {
                 path: self.path.clone(),
-                source,
+                error: source,
             })?;
         let i = usize::from(id);
         if self.topics.len() <= i {
@@ -161,7 +170,10 @@ impl McapOut {
             return Ok(0);
         };
         out.write_to_known_channel(&header, &self.buf)
-            .map_err(|source| McapError::Write { path, source })?;
+            .map_err(|source| McapError::Write {
+                path,
+                error: source,
+            })?;
         Ok(n)
     }
 
@@ -169,9 +181,10 @@ impl McapOut {
     pub fn flush(&mut self) -> Result<(), McapError> {
         let path = self.path.clone();
         match self.out.as_mut() {
-            Some(o) => o
-                .flush()
-                .map_err(|source| McapError::Write { path, source }),
+            Some(o) => o.flush().map_err(|source| McapError::Write {
+                path,
+                error: source,
+            }),
             None => Ok(()),
         }
     }
@@ -180,8 +193,10 @@ impl McapOut {
     pub fn finish(&mut self) -> Result<(), McapError> {
         let path = self.path.clone();
         if let Some(mut o) = self.out.take() {
-            o.finish()
-                .map_err(|source| McapError::Write { path, source })?;
+            o.finish().map_err(|source| McapError::Write {
+                path,
+                error: source,
+            })?;
         }
         Ok(())
     }
@@ -190,7 +205,7 @@ impl McapOut {
         let path = self.path.clone();
         self.out.as_mut().ok_or(McapError::Write {
             path,
-            source: mcap::McapError::Io(std::io::Error::other("the file is finished")),
+            error: mcap::McapError::Io(std::io::Error::other("the file is finished")),
         })
     }
 }
