@@ -116,7 +116,7 @@ fn run_mcap_has_every_service_one_message_per_tick_decodable_without_our_code() 
         ("float/psd/bulbs", "float::Bulbs::v1"),
         ("float/est/state", "float::Estimate::v2"),
         ("float/sup/command", "float::SupervisorCommand::v1"),
-        ("float/sup/status", "float::SupervisorStatus::v1"),
+        ("float/sup/status", "float::SupervisorStatus::v2"),
         ("float/sup/membership", "float::Membership::v1"),
         ("float/plant/truth", "float::Truth::v2"),
         ("float/plant/tick", "float::PlantTick::v1"),

@@ -12,12 +12,10 @@
 //!   under `tests/golden/<Type>.hex` (a reference for driver authors); rewrite them only
 //!   on purpose, with `FLOAT_BLESS_WIRE=1 cargo test -p float-shared --test wire_layout`.
 //!
-//! Implicit padding found: [`SupervisorStatus`] has 4 bytes at 52..56 between `_pad`
-//! (ends at 52) and `event_tick` (a `u64`, aligned to 56). No field covers them, so Rust
-//! does not promise their value when a status is built (they may carry stale stack bytes
-//! onto the wire) and a C driver must know to skip them. That is a defect of the contract
-//! (the fix is an explicit `_pad: [u8; 5]` in a `SupervisorStatus::v2`); the test pins
-//! the hole as it is, so the fix shows up here as a deliberate change.
+//! Implicit padding: none. (`SupervisorStatus` v1 had 4 bytes at 52..56 between `_pad`
+//! and `event_tick`, which no field covered: Rust does not promise their value, so they
+//! could carry stale bytes onto the wire. v2 makes them part of an explicit
+//! `_pad: [u8; 5]`; the offsets and bytes are otherwise those of v1.)
 
 use std::fmt::Write as _;
 use std::mem::{align_of, offset_of, size_of, size_of_val, MaybeUninit};
@@ -151,7 +149,7 @@ fn control_layouts() {
     });
     // IMPLICIT PADDING: `_pad` ends at 52, but `event_tick` is a u64 and C (and Rust)
     // align it to 56; the 4 bytes 52..56 belong to no field.
-    layout!(SupervisorStatus, size 160, align 8, holes [(52, 4)], {
+    layout!(SupervisorStatus, size 160, align 8, holes [], {
         stamp: 0,         // Stamp
         step: 24,         // 0 + 24; u32
         n_steps: 28,      // 24 + 4; u32
@@ -164,8 +162,8 @@ fn control_layouts() {
         event_slot: 48,   // 47 + 1; u8
         state: 49,        // 48 + 1; u8
         primitive: 50,    // 49 + 1; u8
-        _pad: 51,         // 50 + 1; u8; ends at 52
-        event_tick: 56,   // 52 rounded up to 8 for a u64: 4 bytes of implicit padding
+        _pad: 51,         // 50 + 1; [u8; 5]; ends at 56
+        event_tick: 56,   // 51 + 5; u64 (56 is 8-aligned)
         msg: 64,          // 56 + 8; [u8; 96]; end 160
     });
     layout!(Health, size 176, align 8, holes [], {
@@ -637,8 +635,8 @@ const STATUS_MSG: &str = "step 3 of 9: PDK W2 → MS";
 
 #[test]
 fn supervisor_status_bytes() {
-    // The status has implicit padding (52..56), which a value built in Rust leaves
-    // unspecified: build it in zeroed memory, field by field, so every byte is defined.
+    // Built in zeroed memory, field by field, as when it had implicit padding (v1); v2 has
+    // none, so a value built in Rust would do as well.
     let mut m = MaybeUninit::<SupervisorStatus>::zeroed();
     let p = m.as_mut_ptr();
     // SAFETY: every write is to a field of the zeroed allocation, in bounds and aligned.
@@ -655,7 +653,7 @@ fn supervisor_status_bytes() {
         addr_of_mut!((*p).event_slot).write(0x65);
         addr_of_mut!((*p).state).write(0x66);
         addr_of_mut!((*p).primitive).write(0x67);
-        addr_of_mut!((*p)._pad).write(0);
+        addr_of_mut!((*p)._pad).write([0; 5]);
         addr_of_mut!((*p).event_tick).write(0x8877_6655_4433_2211);
         addr_of_mut!((*p).msg).write(text(STATUS_MSG));
     }
@@ -676,8 +674,7 @@ fn supervisor_status_bytes() {
         .u8(0x65)
         .u8(0x66)
         .u8(0x67)
-        .pad(1) // _pad
-        .pad(4) // IMPLICIT padding 52..56: no field; zero only because the memory was
+        .pad(5) // _pad (v1: 1 byte, then 4 of implicit padding)
         .u64(0x8877_6655_4433_2211)
         .text(STATUS_MSG);
     check("SupervisorStatus", got, &e);

@@ -105,7 +105,7 @@ wire_code!(
 
 /// The supervisor's state on [`services::SUPERVISOR`].
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema)]
-#[type_name("float::SupervisorStatus::v1")]
+#[type_name("float::SupervisorStatus::v2")]
 #[repr(C)]
 pub struct SupervisorStatus {
     /// Stamp of the estimate the supervisor last acted on.
@@ -132,9 +132,10 @@ pub struct SupervisorStatus {
     pub state: u8,
     /// Primitive code: 0 S, 1 P, 2 D, 3 K, 4 R, 5 PDK, 6 PDR, 7 wait.
     pub primitive: u8,
-    /// Reserved, zero.
+    /// Reserved, zero (explicit up to `event_tick`'s alignment: v1 left 4 bytes of
+    /// implicit padding here, undefined on the wire).
     #[serde(skip)]
-    pub _pad: u8,
+    pub _pad: [u8; 5],
     /// Tick at which the last event happened.
     pub event_tick: u64,
     /// A short message (UTF-8, NUL padded).
@@ -158,7 +159,7 @@ impl Default for SupervisorStatus {
             event_slot: 0,
             state: 0,
             primitive: 0,
-            _pad: 0,
+            _pad: [0; 5],
             event_tick: 0,
             msg: [0; 96],
         }
