@@ -1,0 +1,222 @@
+//! Planning a step with the FLOAT core from the estimated state at its start
+//! ([`Supervisor::world_from`]), and re-planning the rest of a propulsion from the
+//! estimate once a second, off the latency path ([`Supervisor::after_command`]).
+
+use float_shared::geom::{rotate, Pose, Twist};
+use float_shared::kinematics::{self, NJ};
+use float_shared::model::{ArmId, TableId};
+use float_shared::plan::{self, Motion, Plan};
+use float_shared::scenario::Step;
+use float_shared::wire::{set_msg, Estimate};
+use float_shared::world::{Owner, World};
+use glam::DVec2;
+
+use super::phase::{DockPlan, Phase};
+use super::Supervisor;
+
+impl Supervisor {
+    /// The world the estimate describes, with the announced membership.
+    pub fn world_from(&self, est: &Estimate) -> World {
+        let m = &self.sc.model;
+        let mut w = self.members.clone();
+        w.robot.q = est.q;
+        w.robot.qd = [0.0; NJ];
+        let ri = w.robot_inertia(m);
+        let post = kinematics::posture(&m.robot, &ri, &est.q);
+        let th0 = est.x[0][2];
+        let c = DVec2::new(est.x[0][0], est.x[0][1]);
+        w.robot.base = Pose {
+            p: c - rotate(th0, post.rs_com),
+            theta: th0,
+        };
+        w.set_rs_rates(m, Twist::new(est.xd[0][0], est.xd[0][1], est.xd[0][2]));
+        for t in TableId::BOTH {
+            let i = 1 + t.index();
+            let mp = w.table_mass_props(m, t);
+            let c = DVec2::new(est.x[i][0], est.x[i][1]);
+            w.tables[t.index()].pose = Pose {
+                p: c - rotate(est.x[i][2], mp.com),
+                theta: est.x[i][2],
+            };
+            w.set_table_rates(m, t, Twist::new(est.xd[i][0], est.xd[i][1], est.xd[i][2]));
+        }
+        w
+    }
+
+    fn plan_step(&self, est: &Estimate, t: f64, step: &Step) -> Result<Plan, String> {
+        let w = self.world_from(est);
+        plan::run_from(
+            &self.sc.model,
+            &self.sc.settings,
+            w,
+            t,
+            std::slice::from_ref(step),
+            self.step,
+            &mut |_| {},
+        )
+        .map_err(|e| e.to_string())
+    }
+
+    /// The work of this cycle that can wait until its command is out: a propulsion's
+    /// re-plan (about 1 ms, once a second) runs here, off the latency path; its plan is
+    /// tracked from the next cycle on. Call it after publishing the command of
+    /// [`Supervisor::update`].
+    pub fn after_command(&mut self) {
+        if let Some((t, est, t1, dock)) = self.deferred.take() {
+            if matches!(self.phase, Phase::Propel { .. }) {
+                self.replan_propulsion(t, &est, t1, dock);
+            }
+        }
+    }
+
+    /// Re-plans the rest of the propulsion (to end at `t1`) from the estimate; keeps the
+    /// plan when that fails.
+    fn replan_propulsion(&mut self, t: f64, est: &Estimate, t1: f64, dock: Option<DockPlan>) {
+        let mut step = self.steps()[self.step].clone();
+        match &mut step {
+            Step::PDK { duration, .. } | Step::PDR { duration, .. } | Step::P { duration, .. } => {
+                *duration = t1 - t
+            }
+            _ => {}
+        }
+        self.replans += 1;
+        match self.plan_step(est, t, &step) {
+            Ok(p) => {
+                if let Some(d) = &dock {
+                    let mut d = d.clone();
+                    d.after = p.end.clone();
+                    self.phase = Phase::Propel {
+                        t1,
+                        next_replan: t + 1.0,
+                        dock: Some(d),
+                    };
+                }
+                self.plan = Some(p);
+            }
+            Err(e) => self.note(t, est, format!("re-plan failed, keeping the plan: {e}")),
+        }
+    }
+
+    /// Plans the current step from the estimate and enters its first phase.
+    pub(super) fn start_step(&mut self, t: f64, est: &Estimate) {
+        let step = self.steps()[self.step].clone();
+        self.note(t, est, "start");
+        self.progress = 0.0;
+        self.integral = [0.0; 3];
+        self.last_track = None;
+        let msg = format!(
+            "step {} of {}: {}",
+            self.step + 1,
+            self.steps().len(),
+            step.name()
+        );
+        set_msg(&mut self.status.msg, &msg);
+        match &step {
+            Step::S { join, .. } => {
+                let plan = match self.plan_step(est, t, &step) {
+                    Ok(p) => p,
+                    Err(e) => return self.fail(t, est, e),
+                };
+                let (t0, t1) = plan
+                    .segments
+                    .iter()
+                    .find(|s| matches!(s.motion, Motion::SelfMotion(_)))
+                    .map(|s| (s.t0, s.t1))
+                    .unwrap_or((t, t));
+                let join = join.as_ref().and_then(|[x, y]| {
+                    let m = &self.sc.model;
+                    let xi = m.workpiece_index(x.split('.').next()?)?;
+                    let yi = m.workpiece_index(y.split('.').next()?)?;
+                    match self.members.owner(xi) {
+                        Owner::Robot(arm) => Some((arm, xi, yi)),
+                        Owner::Table(_) => None,
+                    }
+                });
+                self.plan = Some(plan);
+                self.phase = Phase::SelfMotion { t0, t1, join };
+            }
+            Step::P { .. } | Step::PDK { .. } | Step::PDR { .. } => {
+                self.start_propulsion(t, est, &step)
+            }
+            Step::Wait { duration } => {
+                self.phase = Phase::Wait {
+                    until: t + duration,
+                }
+            }
+            Step::D { .. } | Step::K {} | Step::R {} => self.fail(
+                t,
+                est,
+                format!(
+                    "{} steps are planned offline only; use PDK/PDR closed loop",
+                    step.name()
+                ),
+            ),
+        }
+    }
+
+    fn start_propulsion(&mut self, t: f64, est: &Estimate, step: &Step) {
+        let plan = match self.plan_step(est, t, step) {
+            Ok(p) => p,
+            Err(e) => return self.fail(t, est, e),
+        };
+        let Some(seg) = plan
+            .segments
+            .iter()
+            .find(|s| matches!(s.motion, Motion::Propel(_)))
+        else {
+            return self.fail(t, est, "no propulsion in the plan".into());
+        };
+        let t1 = seg.t1;
+        let dock = match step {
+            Step::PDK {
+                part, arm, dwell, ..
+            } => {
+                let part = self.sc.model.workpiece_index(part).unwrap_or(0);
+                let table = match self.members.owner(part) {
+                    Owner::Table(tb) => tb,
+                    Owner::Robot(_) => TableId::Material,
+                };
+                Some(DockPlan {
+                    arm: *arm,
+                    table,
+                    part,
+                    slot: None,
+                    dwell: *dwell,
+                    after: plan.end.clone(),
+                })
+            }
+            Step::PDR {
+                part, slot, dwell, ..
+            } => {
+                let part = self.sc.model.workpiece_index(part).unwrap_or(0);
+                let arm = match self.members.owner(part) {
+                    Owner::Robot(a) => a,
+                    Owner::Table(_) => ArmId::A,
+                };
+                let name = slot.strip_prefix("AS:").unwrap_or(slot);
+                Some(DockPlan {
+                    arm,
+                    table: TableId::Assembly,
+                    part,
+                    slot: self.sc.model.table(TableId::Assembly).slot_index(name),
+                    dwell: *dwell,
+                    after: plan.end.clone(),
+                })
+            }
+            _ => None,
+        };
+        // Both arms up while flying; the docking arm's gripper open to pick, closed if it holds.
+        self.prismatic = [0, 0];
+        if let Some(d) = &dock {
+            if d.slot.is_none() {
+                self.gripper[d.arm.index()] = 0;
+            }
+        }
+        self.plan = Some(plan);
+        self.phase = Phase::Propel {
+            t1,
+            next_replan: t + 1.0,
+            dock,
+        };
+    }
+}
