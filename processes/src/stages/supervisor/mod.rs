@@ -1,0 +1,289 @@
+//! The assembly supervisor: runs a scenario closed loop on the estimates.
+//!
+//! Each step is planned with the FLOAT core (`plan::run_from`) from the estimated state
+//! at its start; propulsions are re-planned every second while more than a few seconds
+//! remain, so the docking pose follows the estimated drift of the target table. The plan
+//! is tracked with feedforward (the cubic's acceleration) plus PD feedback on the
+//! estimated `X_RS`, allocated to the nozzles; self motions send the joint path as
+//! setpoints. Docking is done by lowering the prismatic joint at the planned docking
+//! time: the plant's latch captures when the gripper (or held part) is within its
+//! tolerance. The end of each phase is detected from the estimates and the switches
+//! (latch, gripper, prismatic); pickup, release and join are announced on the status so
+//! the estimator changes its systems at the same instant.
+//!
+//! # Where it is
+//!
+//! This file holds the [`Supervisor`] with its inputs and outputs, its constructor and
+//! accessors, and the cycle ([`Supervisor::step`], [`Supervisor::update`]); the rest is
+//! split by concern: `phase` (the phases of a step and what ends each), `planning`
+//! (planning a step from the estimate, and the re-plans of a propulsion), `tracking`
+//! (feedforward plus PD on the plan, allocated to the nozzles), `hold` (holding on a bad
+//! or missing estimate, and resuming the step after it), `events` (the log lines, the
+//! announced events and the membership).
+
+use float_shared::kinematics::NJ;
+use float_shared::model::{ArmId, Model};
+use float_shared::plan::Plan;
+use float_shared::rig::SupervisorConfig;
+use float_shared::scenario::{Scenario, Step};
+use float_shared::wire::{
+    EncoderFrame, Estimate, Membership, Primitive, RunState, SupervisorCommand, SupervisorStatus,
+};
+use float_shared::world::World;
+
+mod events;
+mod hold;
+mod phase;
+mod planning;
+mod tracking;
+
+pub use events::LogLine;
+use phase::{DockPlan, Phase};
+
+/// The supervisor.
+pub struct Supervisor {
+    sc: Scenario,
+    cfg: SupervisorConfig,
+    prismatic_s: f64,
+    step: usize,
+    phase: Phase,
+    /// Membership (holders, dock) as the supervisor has announced it.
+    members: World,
+    plan: Option<Plan>,
+    q_set: [f64; NJ],
+    qd_ff: [f64; NJ],
+    prismatic: [u8; 2],
+    gripper: [u8; 2],
+    nozzles: [f64; 8],
+    status: SupervisorStatus,
+    log: Vec<LogLine>,
+    progress: f64,
+    holding: bool,
+    /// When the current hold began.
+    hold_since: Option<f64>,
+    /// Time and tick of the last cycle.
+    last_cycle: Option<(f64, u64)>,
+    /// Estimates rejected for a non-finite number.
+    rejected: u64,
+    /// A re-plan asked for in this cycle, done by [`Supervisor::after_command`] once the
+    /// command is out: `(t, estimate, t1, dock)`.
+    deferred: Option<(f64, Estimate, f64, Option<DockPlan>)>,
+    /// Propulsion re-plans done.
+    replans: u64,
+    /// The last tracking error of `X_RS` (plan minus estimate), for studies.
+    pub tracking_error: [f64; 3],
+    /// Integral of the tracking error (m s, rad s), reset at each step.
+    integral: [f64; 3],
+    /// Time of the last tracking update.
+    last_track: Option<f64>,
+    /// The newest encoder frame (the switches).
+    switches: EncoderFrame,
+}
+
+fn primitive_of(s: &Step) -> Primitive {
+    match s {
+        Step::S { .. } => Primitive::S,
+        Step::P { .. } => Primitive::P,
+        Step::D { .. } => Primitive::D,
+        Step::K {} => Primitive::K,
+        Step::R {} => Primitive::R,
+        Step::PDK { .. } => Primitive::Pdk,
+        Step::PDR { .. } => Primitive::Pdr,
+        Step::Wait { .. } => Primitive::Wait,
+    }
+}
+
+/// Everything that came for one supervisor cycle (the cycle of estimate `estimate`).
+#[derive(Debug, Clone, Copy)]
+pub struct SupervisorInputs<'a> {
+    /// The estimate of tick k.
+    pub estimate: &'a Estimate,
+    /// The encoder frames that came since the last cycle, oldest first: the newest holds
+    /// the switches (latch, gripper, prismatic) the cycle acts on.
+    pub encoders: &'a [EncoderFrame],
+}
+
+/// What one supervisor cycle produced, to be published in this order: the status (the
+/// estimator applies announced events on the next tick), the command, the membership.
+#[derive(Debug, Clone, Copy)]
+pub struct SupervisorOutputs {
+    /// The status after the cycle.
+    pub status: SupervisorStatus,
+    /// The command for the actuator.
+    pub command: SupervisorCommand,
+    /// The membership as announced (what a restarted estimator starts from).
+    pub membership: Option<Membership>,
+    /// The switches used were not of the estimate's tick: the tick they were of (the
+    /// hardware publishes the encoder frame of tick k before its PSD frame, so in order
+    /// they are; counted as stale by the process).
+    pub stale_switches: Option<u64>,
+}
+
+impl Supervisor {
+    /// A supervisor for `scenario`; `prismatic_s` is how long a prismatic joint takes.
+    pub fn new(scenario: &Scenario, cfg: &SupervisorConfig, prismatic_s: f64) -> Self {
+        let members = World::initial(scenario);
+        let mut gripper = [0u8; 2];
+        for arm in ArmId::BOTH {
+            if members.holders.iter().any(
+                |h| matches!(h, float_shared::world::Holder::Gripper { arm: a, .. } if *a == arm),
+            ) {
+                gripper[arm.index()] = 1;
+            }
+        }
+        let status = SupervisorStatus {
+            n_steps: scenario.steps.len() as u32,
+            ..SupervisorStatus::default()
+        };
+        Self {
+            sc: scenario.clone(),
+            cfg: cfg.clone(),
+            prismatic_s,
+            step: 0,
+            phase: Phase::Start,
+            q_set: members.robot.q,
+            members,
+            plan: None,
+            qd_ff: [0.0; NJ],
+            prismatic: [0; 2],
+            gripper,
+            nozzles: [0.0; 8],
+            status,
+            log: Vec::new(),
+            progress: 0.0,
+            holding: false,
+            hold_since: None,
+            last_cycle: None,
+            rejected: 0,
+            deferred: None,
+            replans: 0,
+            tracking_error: [0.0; 3],
+            integral: [0.0; 3],
+            last_track: None,
+            switches: EncoderFrame::default(),
+        }
+    }
+
+    /// One cycle, with its input-selection rule: the switches are those of the newest
+    /// encoder frame that came (of the estimate's tick, when the hardware keeps the tick
+    /// contract). Call [`Supervisor::after_command`] once the command is published: the
+    /// re-plan a cycle asks for runs there, off the latency path.
+    pub fn step(&mut self, inputs: SupervisorInputs<'_>) -> SupervisorOutputs {
+        if let Some(e) = inputs.encoders.last() {
+            self.switches = *e;
+        }
+        let est = inputs.estimate;
+        let stale_switches =
+            (self.switches.stamp.tick != est.stamp.tick).then_some(self.switches.stamp.tick);
+        let switches = self.switches;
+        let command = self.update(est, &switches);
+        SupervisorOutputs {
+            status: self.status(),
+            command,
+            membership: self.membership(),
+            stale_switches,
+        }
+    }
+
+    /// The model.
+    pub fn model(&self) -> &Model {
+        &self.sc.model
+    }
+
+    /// Whether the scenario has ended (done or failed).
+    pub fn finished(&self) -> bool {
+        matches!(self.phase, Phase::Done | Phase::Failed(_))
+    }
+
+    /// The error that stopped the run, if any.
+    pub fn failure(&self) -> Option<&str> {
+        match &self.phase {
+            Phase::Failed(m) => Some(m),
+            _ => None,
+        }
+    }
+
+    /// Takes the log lines written since the last call.
+    pub fn take_log(&mut self) -> Vec<LogLine> {
+        std::mem::take(&mut self.log)
+    }
+
+    /// Propulsion re-plans run so far (by [`Supervisor::after_command`]).
+    pub fn replans(&self) -> u64 {
+        self.replans
+    }
+
+    /// Estimates rejected so far for a non-finite number (each made it hold).
+    pub fn rejected(&self) -> u64 {
+        self.rejected
+    }
+
+    /// The current status.
+    pub fn status(&self) -> SupervisorStatus {
+        self.status
+    }
+
+    /// The command that ends the stream (the process stops): hold, no thrust, the
+    /// prismatic and gripper states kept; the actuator goes safe at once.
+    pub fn final_command(&self) -> SupervisorCommand {
+        SupervisorCommand {
+            stamp: self.status.stamp,
+            nozzle_n: [0.0; 8],
+            q_set: self.q_set,
+            qd_ff: [0.0; NJ],
+            active: 0,
+            prismatic: self.prismatic,
+            gripper: self.gripper,
+            end: 1,
+            _pad: [0; 2],
+        }
+    }
+
+    /// The scenario's steps.
+    pub(super) fn steps(&self) -> &[Step] {
+        &self.sc.steps
+    }
+
+    /// The current step's name (`end` after the last).
+    pub(super) fn name(&self) -> &'static str {
+        self.steps().get(self.step).map(Step::name).unwrap_or("end")
+    }
+
+    /// One control cycle: the estimate and the switches in, the command out.
+    pub fn update(&mut self, est: &Estimate, enc: &EncoderFrame) -> SupervisorCommand {
+        let t = est.stamp.tick_ns as f64 * 1e-9;
+        let tick = est.stamp.tick;
+        self.nozzles = [0.0; 8];
+        self.hold_or_resume(t, tick, est);
+        if !self.holding {
+            self.advance(t, tick, est, enc);
+        }
+        self.status.stamp = est.stamp;
+        self.status.step = self.step.min(self.steps().len().saturating_sub(1)) as u32;
+        self.status.primitive = self
+            .steps()
+            .get(self.step)
+            .map_or(Primitive::Wait, primitive_of)
+            .into();
+        self.status.progress = self.progress;
+        if !self.finished() {
+            self.status.state = if self.holding {
+                RunState::Holding
+            } else {
+                RunState::Running
+            }
+            .into();
+        }
+        SupervisorCommand {
+            stamp: est.stamp,
+            nozzle_n: if self.holding { [0.0; 8] } else { self.nozzles },
+            q_set: self.q_set,
+            qd_ff: if self.holding { [0.0; NJ] } else { self.qd_ff },
+            active: u8::from(!self.holding && !matches!(self.phase, Phase::Failed(_))),
+            prismatic: self.prismatic,
+            gripper: self.gripper,
+            end: 0,
+            _pad: [0; 2],
+        }
+    }
+}
