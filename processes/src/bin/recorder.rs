@@ -28,6 +28,8 @@ fn main() -> ExitCode {
         let sc_path = p.rig.resolve(&p.rig.scenario);
         let sc_text = std::fs::read_to_string(&sc_path)
             .with_context(|| format!("reading {}", sc_path.display()))?;
+        // Off the control path: on a shared core every control process goes first.
+        float_shared::rig::sys::lower_priority(10)?;
         if let Some(b) = p.rig.recorder.max_file_bytes {
             float_shared::rig::sys::limit_file_size(b)?;
         }

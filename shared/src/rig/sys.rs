@@ -148,6 +148,14 @@ pub fn allowed_cpus() -> Vec<usize> {
         .collect()
 }
 
+/// Lowers the calling process's CPU priority by `nice` (0-19): for work that must yield
+/// to the control path on a shared core (the recorder).
+pub fn lower_priority(nice: i32) -> Result<(), SysError> {
+    // SAFETY: sets the calling process's own nice value.
+    let r = unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, nice.clamp(0, 19)) };
+    check(r, || format!("nice {nice}"))
+}
+
 /// Limits every file the process writes to `bytes` (`RLIMIT_FSIZE`): a write past it
 /// fails with `EFBIG` ("File too large"), as on a full disk, instead of the default
 /// `SIGXFSZ` that would kill the process (it is ignored here, so the writer reports it).
