@@ -79,11 +79,10 @@ pub fn serve(p: &mut Process, sim: &mut PlantSim) -> anyhow::Result<()> {
             sim.step(&applied.valves, &applied.servos)
                 .map_err(|err| anyhow::anyhow!("tick {tick}: {err}"))?;
             // What was applied and integrated, for the record (after the tick's frames).
-            let th = sim.truth().thrust;
             let mut done = PlantTick {
                 stamp: e.stamp,
                 t_s: t_tick,
-                thrust: th,
+                thrust: sim.thrust(),
                 point: points,
                 nozzle_n: sim.nozzle_thrust(),
                 valves_open_s: sim.valves_open_s(),
@@ -129,7 +128,7 @@ pub fn serve(p: &mut Process, sim: &mut PlantSim) -> anyhow::Result<()> {
 
 /// Each thruster's position in F now (where its force applies over the next tick).
 fn thruster_points(sim: &PlantSim) -> [[f64; 2]; 2] {
-    let base = sim.world().robot.base;
+    let base = sim.robot_state().base;
     let th = sim.model().robot.thrusters();
     [0, 1].map(|k| {
         let q = base.transform(th[k].position);

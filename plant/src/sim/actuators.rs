@@ -327,6 +327,12 @@ impl PlantSim {
         self.nozzle_open_s.iter().sum()
     }
 
+    /// Mean force of each thruster over the last tick, in F (N): what
+    /// [`Truth::thrust`](float_shared::wire::Truth::thrust) carries.
+    pub fn thrust(&self) -> [[f64; 2]; 2] {
+        self.thrust
+    }
+
     /// Mean thrust of each nozzle over the last tick (N), `n1..n8`: the valve's open time
     /// over the period times its thruster's thrust.
     pub fn nozzle_thrust(&self) -> [f64; NOZZLES] {

@@ -276,11 +276,6 @@ impl Recorder {
         self.gap
     }
 
-    /// The run folder.
-    pub fn dir(&self) -> &Path {
-        &self.dir
-    }
-
     /// Each service's name and what was recorded of it.
     pub fn services(&self) -> impl Iterator<Item = (&str, &ServiceStats)> {
         self.services.iter().map(|s| (s.name.as_str(), &s.stats))
@@ -481,7 +476,7 @@ impl Recorder {
     /// `recording.toml`'s table of this recorder: per service the samples and gaps.
     fn recording_toml(&self) -> String {
         #[derive(Serialize)]
-        struct File<'a> {
+        struct Recording<'a> {
             recording: Vec<Part<'a>>,
         }
         #[derive(Serialize)]
@@ -494,7 +489,7 @@ impl Recorder {
             gap: Option<Gap>,
             services: BTreeMap<&'a str, &'a ServiceStats>,
         }
-        let f = File {
+        let f = Recording {
             recording: vec![Part {
                 file: self
                     .mcap
