@@ -8,6 +8,8 @@
 //! Each test prints the figures it measures (`cargo test -p float-plant --test momentum
 //! -- --nocapture`).
 
+mod common;
+
 use float_plant::sim::{PlantEventKind, PlantSim};
 use float_shared::geom::{cross, perp, rotate, Pose};
 use float_shared::kinematics::{NB, NJ};
@@ -463,38 +465,7 @@ fn momentum_changes_by_exactly_the_thrust_impulse_at_the_physics_rate() {
 /// grasp frame (along the gripper's X axis) and moving towards it at 4 mm/s, arm A in a
 /// reach posture; the material table drifting and turning, the assembly table drifting.
 fn aligned_scenario() -> Scenario {
-    use float_shared::kinematics::{arm_ik, gripper_in_base, link_frames};
-    use float_shared::model::TableId;
-    let (behind, speed) = (0.002, 0.004);
-    let mut sc = Scenario::default_l_assembly().unwrap();
-    let m = &sc.model;
-    let w1 = m.workpiece_index("W1").unwrap();
-    let ms = m.table(TableId::Material);
-    let slot = ms.slot_index("S1").unwrap();
-    let grasp = sc
-        .initial
-        .material_table
-        .pose
-        .compose(&ms.slots[slot].pose)
-        .compose(&m.workpieces[w1].grasp);
-    let mut q = sc.initial.robot.q;
-    let qa = arm_ik(
-        &m.robot,
-        ArmId::A,
-        &Pose::new(0.42, 0.10, 0.0),
-        None,
-        [q[0], q[1], q[2]],
-    )
-    .unwrap();
-    q[..3].copy_from_slice(&qa);
-    let g_in_f0 = gripper_in_base(&m.robot, &link_frames(&m.robot, &q), ArmId::A);
-    let g_target = grasp.compose(&Pose::new(-behind, 0.0, 0.0));
-    let base = g_target.compose(&g_in_f0.inverse());
-    let dir = rotate(grasp.theta, DVec2::X);
-    sc.initial.robot.pose = base;
-    sc.initial.robot.q = q;
-    sc.initial.robot.rates = [speed * dir.x, speed * dir.y, 0.0];
-    sc.initial.material_table.rates = [0.001, -0.0015, 0.2f64.to_radians()];
+    let mut sc = common::aligned_scenario(0.002, 0.004);
     sc.initial.assembly_table.rates = [-0.002, 0.001, -0.3f64.to_radians()];
     sc
 }

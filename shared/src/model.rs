@@ -185,6 +185,33 @@ pub struct ArmModel {
     pub joint_limits: [[f64; 2]; 3],
 }
 
+/// Width of a link drawn as a rectangle (m): its outline in the record's `shapes.csv`,
+/// and the shape its inertia is bounded by.
+pub const LINK_WIDTH: f64 = 0.04;
+
+/// A link of length `len` drawn as a rectangle of [`LINK_WIDTH`] along its x axis, from
+/// its joint, in its frame.
+pub fn link_rect(len: f64) -> [DVec2; 4] {
+    let h = LINK_WIDTH / 2.0;
+    [
+        DVec2::new(0.0, -h),
+        DVec2::new(len, -h),
+        DVec2::new(len, h),
+        DVec2::new(0.0, h),
+    ]
+}
+
+impl ArmModel {
+    /// The length link `i` is drawn with: its own, link 3 out to the gripper.
+    pub fn drawn_length(&self, i: usize) -> f64 {
+        let l = self.links[i].length;
+        match i {
+            2 => self.gripper.p.x.max(l),
+            _ => l,
+        }
+    }
+}
+
 /// A quad-thruster: four push-only nozzles at one point of the base, in two opposed
 /// pairs along the thruster's axes `u = (cos a, sin a)` and `perp(u)` in F0.
 #[derive(Debug, Clone, Deserialize)]

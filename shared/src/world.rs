@@ -99,7 +99,8 @@ pub struct World {
     pub dock: Option<Dock>,
 }
 
-/// One rigid body as the output sees it.
+/// One rigid body as the output sees it, or a system of bodies (RS, MS, AS) seen as one:
+/// its mass properties and `X`, `X_dot` in the paper's sense.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct BodyState {
     /// Mass (kg).
@@ -108,30 +109,18 @@ pub struct BodyState {
     pub inertia: f64,
     /// Centre of mass in F (m).
     pub com: DVec2,
-    /// Orientation of the body's frame (rad).
-    pub theta: f64,
-    /// Velocity of the centre of mass (m/s).
-    pub v: DVec2,
-    /// Angular rate (rad/s).
-    pub omega: f64,
-}
-
-/// A system (RS, MS or AS): its mass properties and `X`, `X_dot` in the paper's sense.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct SystemState {
-    /// Mass (kg).
-    pub mass: f64,
-    /// Centroidal inertia (kg m^2).
-    pub inertia: f64,
-    /// Centre of mass (m).
-    pub com: DVec2,
-    /// Orientation: theta0 of the base for RS, the table's angle for MS and AS (rad).
+    /// Orientation (rad): of the body's frame; of a system, theta0 of the base for RS and
+    /// the table's angle for MS and AS.
     pub theta: f64,
     /// Velocity of the centre of mass (m/s).
     pub v: DVec2,
     /// Rate of `theta` (rad/s).
     pub omega: f64,
 }
+
+/// A system (RS, MS or AS): the state of its bodies seen as one rigid body, `theta` the
+/// angle of its head body (the base, the table).
+pub type SystemState = BodyState;
 
 impl SystemState {
     /// The paper's rate vector `X_dot = (vx, vy, theta_dot)`.

@@ -12,8 +12,8 @@
 use std::process::ExitCode;
 use std::time::Instant;
 
-use float_processes::stages::actuator::{Actuator, ActuatorStage, Awaited};
-use float_shared::rig::runner::{self, Cycle, NoExtra};
+use float_processes::stages::actuator::{Actuator, ActuatorOutputs, ActuatorStage, Awaited};
+use float_shared::rig::runner::{self, Cycle, NoExtra, Take};
 use float_shared::rig::sys::now_ns;
 use float_shared::wire::{topics, HealthState};
 
@@ -26,71 +26,48 @@ fn main() -> ExitCode {
         let commands = p.node.subscriber(&topics::COMMAND)?;
         let servos = p.node.publisher(&topics::HW_SERVOS)?;
         let valves = p.node.publisher(&topics::HW_VALVES)?;
-        p.set_health(HealthState::Ready, "safe: waiting for commands")?;
-        let mut batch = Vec::new();
-        while p.running() {
-            // The actuator is not a stage of the sequence check: a tick it is late for is
-            // over, and a tick that goes back is a restart of the clock ([`Actuator::cycle`]).
-            if !ticks.wait(std::time::Duration::from_millis(100))? {
-                continue;
-            }
-            let Some(frame) = ticks.latest()? else {
-                continue;
-            };
-            let tick = frame.stamp.tick;
-            let woke_ns = now_ns();
-            let mut cmd_ns = 0;
-            let deadline = Instant::now() + stage.command_wait();
-            loop {
-                commands.drain_into(&mut batch)?;
-                match stage.offer(&batch, tick) {
-                    Awaited::Command => cmd_ns = now_ns(),
-                    Awaited::Ended => {}
-                    Awaited::Pending => {
-                        let left = deadline.saturating_duration_since(Instant::now());
-                        if p.running() && !left.is_zero() && commands.wait(left)? {
-                            continue;
-                        }
-                    }
-                }
-                break;
-            }
-            let t0 = now_ns();
-            let mut out = stage.step(frame.stamp);
+        let send = |mut out: ActuatorOutputs| -> anyhow::Result<u64> {
             let now = now_ns();
-            out.servos.stamp.sent_ns = now;
-            out.valves.stamp.sent_ns = now;
+            out.stamp_sent(now);
             servos.send(out.servos)?;
             valves.send(out.valves)?;
+            Ok(now)
+        };
+        p.set_health(HealthState::Ready, "safe: waiting for commands")?;
+        let mut batch = Vec::new();
+        p.run_on(&ticks, Take::Newest, |p, frame| {
+            let (tick, mut cmd_ns) = (frame.stamp.tick, 0);
+            let deadline = Instant::now() + stage.command_wait();
+            p.await_input(&commands, &mut batch, deadline, |b| {
+                let a = stage.offer(b, tick);
+                if a == Awaited::Command {
+                    cmd_ns = now_ns();
+                }
+                a != Awaited::Pending
+            })?;
+            let t0 = now_ns();
+            let out = stage.step(frame.stamp);
+            let (state, changed) = (out.health_state(), out.safe_changed.clone());
+            let sent_ns = send(out)?;
             let h = stage.actuator.health();
-            let state = if out.valves.safe == 1 {
-                HealthState::Safe
-            } else {
-                HealthState::Running
-            };
             (p.health.gaps, p.health.stale, p.health.rejected) = (h.gaps, h.stale, h.rejected);
             p.health.state = state.into();
-            if let Some(line) = out.safe_changed {
+            if let Some(line) = changed {
                 eprintln!("actuator: tick {tick}: {line}");
                 p.set_health(state, &line)?;
             }
-            let cycle = Cycle {
-                sent_ns: now,
-                recv_ns: Some(cmd_ns),
-                compute_ns: Some(now - t0),
+            let (recv_ns, compute_ns) = (Some(cmd_ns), Some(sent_ns - t0));
+            Ok(Cycle {
+                sent_ns,
+                recv_ns,
+                compute_ns,
                 ..Cycle::default()
-            };
-            p.finish_cycle(frame.stamp, woke_ns, cycle)?;
-        }
+            })
+        })?;
         // Stopping: the hardware gets closed valves and held joints for the next tick
         // before the stream ends (the plant or driver also closes them by its own dead-man).
-        if let Some(mut next) = stage.actuator.last_cycle() {
-            next.tick += 1;
-            let (mut v, mut s) = stage.actuator.safe_output(next);
-            let now = now_ns();
-            (v.stamp.sent_ns, s.stamp.sent_ns) = (now, now);
-            servos.send(s)?;
-            valves.send(v)?;
+        if let Some(out) = stage.stop_outputs() {
+            send(out)?;
         }
         p.set_health(HealthState::Stopped, "stopped: valves closed, joints held")?;
         Ok(())

@@ -16,7 +16,7 @@ use float_processes::stages::replay::Replay;
 use float_shared::rig::hardware::{ActuationLatch, TickClock};
 use float_shared::rig::runner::{self, Cycle};
 use float_shared::rig::sys::now_ns;
-use float_shared::rig::{Boundary, Clock};
+use float_shared::rig::Clock;
 use float_shared::wire::{topics, HealthState};
 
 /// The replay source's own flags.
@@ -29,27 +29,19 @@ struct ReplayArgs {
 
 fn main() -> ExitCode {
     runner::run::<ReplayArgs>("replay", "plant", "plant", |p| {
-        let log = match (&p.rig.boundary, &p.args.extra.log) {
-            (_, Some(l)) => l.clone(),
-            (Boundary::Replay { log }, None) => p.rig.resolve(log),
-            _ => anyhow::bail!(
-                "no log: set boundary.source = \"replay\" with log = ..., or pass --log"
-            ),
-        };
+        let log = Replay::log_of(&p.rig, p.args.extra.log.as_deref())?;
         let mut replay = Replay::open(&log, p.args.run_dir.as_deref())?;
-        let enc = p.node.publisher(&topics::HW_ENCODERS)?;
-        let psd = p.node.publisher(&topics::HW_PSD)?;
+        let (enc, psd) = (
+            p.node.publisher(&topics::HW_ENCODERS)?,
+            p.node.publisher(&topics::HW_PSD)?,
+        );
         let valves = p.node.subscriber(&topics::HW_VALVES)?;
         let servos = p.node.reader(&topics::HW_SERVOS)?;
         let msg = format!("replaying {} ticks of {}", replay.len(), log.display());
         p.set_health(HealthState::Running, &msg)?;
         // The live pipeline answers each recorded tick before the next is played.
-        let clock = TickClock::new(
-            Clock::Lockstep,
-            p.rig.period_ns(),
-            p.rig.lockstep_timeout_ms,
-            now_ns(),
-        );
+        let (period, timeout) = (p.rig.period_ns(), p.rig.lockstep_timeout_ms);
+        let clock = TickClock::new(Clock::Lockstep, period, timeout, now_ns());
         let mut latch = ActuationLatch::new(Clock::Lockstep, 1);
         for (tick, mut e, mut ps) in replay.frames() {
             if !p.running() {
@@ -61,12 +53,12 @@ fn main() -> ExitCode {
             psd.send(ps)?;
             latch.begin(tick);
             let deadline = clock.actuation_deadline(tick, Instant::now());
-            let recv = p.await_actuation(&valves, &servos, &mut latch, deadline)?;
+            let recv_ns = p.await_actuation(&valves, &servos, &mut latch, deadline)?;
             replay.compare(tick, latch.valves_of_tick(), latch.servos_of_tick())?;
             p.health.stale = replay.missing();
             let cycle = Cycle {
                 sent_ns: start,
-                recv_ns: recv,
+                recv_ns,
                 ..Cycle::default()
             };
             p.finish_cycle(e.stamp, start, cycle)?;

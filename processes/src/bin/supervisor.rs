@@ -25,21 +25,18 @@ fn main() -> ExitCode {
         let mut sup = Supervisor::new(&p.scenario, &p.rig.supervisor, p.rig.plant.prismatic_s);
         status.send(sup.status())?;
         p.set_health(HealthState::Ready, "waiting for estimates")?;
-        let mut switches = Vec::new();
-        let mut reported_end = false;
+        let (mut switches, mut reported_end) = (Vec::new(), false);
         p.run_on(&state, Take::Each, |p, est| {
             encoders.drain_into(&mut switches)?;
-            let out = sup.step(SupervisorInputs {
+            let inputs = SupervisorInputs {
                 estimate: est,
                 encoders: &switches,
-            });
+            };
+            let mut out = sup.step(inputs);
             let now = now_ns();
-            let mut st = out.status;
-            st.stamp.sent_ns = now;
-            status.send(st)?;
-            let mut cmd = out.command;
-            cmd.stamp.sent_ns = now;
-            command.send(cmd)?;
+            out.stamp_sent(now);
+            status.send(out.status)?;
+            command.send(out.command)?;
             if let Some(m) = out.membership {
                 membership.send(m)?;
             }
@@ -48,22 +45,16 @@ fn main() -> ExitCode {
             if let Some(tick) = out.stale_switches {
                 p.health.stale += 1;
                 if p.health.stale < 5 {
-                    eprintln!(
-                        "supervisor: estimate of tick {} but switches of tick {tick}",
-                        est.stamp.tick
-                    );
+                    let k = est.stamp.tick;
+                    eprintln!("supervisor: estimate of tick {k} but switches of tick {tick}");
                 }
             }
             p.health.rejected = sup.rejected();
             for l in sup.take_log() {
                 log.send(l.to_msg(est.stamp))?;
             }
-            if sup.finished() && !reported_end {
+            if let (Some((state, msg)), false) = (sup.outcome(), reported_end) {
                 reported_end = true;
-                let (state, msg) = match sup.failure() {
-                    Some(m) => (HealthState::Failed, format!("failed: {m}")),
-                    None => (HealthState::Stopped, "scenario done".into()),
-                };
                 p.set_health(state, &msg)?;
             }
             Ok(Cycle::sent(now))

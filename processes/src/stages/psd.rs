@@ -274,11 +274,7 @@ mod tests {
             let mut sig = 0.0;
             for k in 0..n {
                 let mut f = PsdFrame {
-                    stamp: Stamp {
-                        tick: k,
-                        tick_ns: k * 10_000_000,
-                        sent_ns: 0,
-                    },
+                    stamp: Stamp::of_tick(k, 10_000_000),
                     seen: 1,
                     ..PsdFrame::default()
                 };

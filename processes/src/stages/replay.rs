@@ -9,6 +9,7 @@ use std::path::{Path, PathBuf};
 
 use float_shared::boundary::{self, Record};
 use float_shared::records::{ReplayRow, TableError, TableWriter, REPLAY};
+use float_shared::rig::{Boundary, RigConfig};
 use float_shared::wire::{EncoderFrame, PsdFrame, ServoCommand, ValveCommand};
 
 /// The recorded samples of one tick.
@@ -69,6 +70,18 @@ pub struct Replay {
 }
 
 impl Replay {
+    /// The boundary log to play: `given` (the `--log` flag), else the rig's
+    /// `[boundary] source = "replay"` log.
+    pub fn log_of(rig: &RigConfig, given: Option<&Path>) -> anyhow::Result<PathBuf> {
+        match (&rig.boundary, given) {
+            (_, Some(l)) => Ok(l.to_path_buf()),
+            (Boundary::Replay { log }, None) => Ok(rig.resolve(log)),
+            _ => anyhow::bail!(
+                "no log: set boundary.source = \"replay\" with log = ..., or pass --log"
+            ),
+        }
+    }
+
     /// Reads the log `log`; the records go to `run_dir` if given.
     pub fn open(log: &Path, run_dir: Option<&Path>) -> anyhow::Result<Self> {
         let recs = boundary::read(log).map_err(|e| anyhow::anyhow!("{}: {e}", log.display()))?;

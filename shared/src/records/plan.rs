@@ -17,7 +17,7 @@ use super::schema::{
     THRUST,
 };
 use super::table::TableError;
-use crate::model::{ArmId, Model};
+use crate::model::{link_rect, ArmId, Model};
 use crate::plan::{Motion, Plan, Segment, Thrust};
 use crate::world::{body_names, BodyState, World};
 
@@ -198,9 +198,6 @@ pub fn write_plan(plan: &Plan, dir: &Path, dt: f64) -> Result<Written, TableErro
     Ok(written)
 }
 
-/// Width of the rectangles drawn for the links (m).
-pub const LINK_WIDTH: f64 = 0.04;
-
 /// The outline of every body of `model` relative to its centre of mass in its frame, and
 /// the granite's corners in F.
 pub fn shapes(model: &Model) -> Vec<ShapeRow> {
@@ -220,18 +217,7 @@ pub fn shapes(model: &Model) -> Vec<ShapeRow> {
     poly("base", &r.base.outline, r.base.com);
     for arm in ArmId::BOTH {
         for (i, l) in r.arm(arm).links.iter().enumerate() {
-            let len = if i == 2 {
-                r.arm(arm).gripper.p.x.max(l.length)
-            } else {
-                l.length
-            };
-            let h = LINK_WIDTH / 2.0;
-            let rect = [
-                DVec2::new(0.0, -h),
-                DVec2::new(len, -h),
-                DVec2::new(len, h),
-                DVec2::new(0.0, h),
-            ];
+            let rect = link_rect(r.arm(arm).drawn_length(i));
             poly(&format!("{}{}", arm.name(), i + 1), &rect, l.com);
         }
     }

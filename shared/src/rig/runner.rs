@@ -129,9 +129,11 @@ impl Cycle {
 /// Which samples of its trigger a process handles.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Take {
-    /// Every sample, in order (a stage of the pipeline: no tick skipped).
+    /// Every sample, in order (a stage of the pipeline: no tick skipped); samples not
+    /// newer than the last are dropped (counted stale), missing ticks counted as gaps.
     Each,
-    /// The newest sample only (the actuator: a tick it is late for is over).
+    /// The newest sample only, whatever its tick: the body judges the sequence (the
+    /// actuator: a tick it is late for is over, a tick that goes back restarts its clock).
     Newest,
 }
 
@@ -236,9 +238,9 @@ impl<X: Args> Process<X> {
     }
 
     /// Runs `cycle` on the samples of `trigger` until SIGTERM: waits as `[timing] wait`
-    /// says, takes every new sample in order ([`Take::Each`]) or the newest
-    /// ([`Take::Newest`]), drops samples not newer than the last (counted stale), counts
-    /// missing ticks as gaps, and records every cycle ([`Process::finish_cycle`]).
+    /// says, takes every new sample in order ([`Take::Each`], with the sequence check of
+    /// [`Process::admit`]) or the newest ([`Take::Newest`]), and records every cycle
+    /// ([`Process::finish_cycle`]).
     pub fn run_on<T: Payload + Stamped>(
         &mut self,
         trigger: &Sub<T>,
@@ -256,7 +258,7 @@ impl<X: Args> Process<X> {
                 };
                 let Some(s) = sample else { break };
                 let start = sys::now_ns();
-                if !self.admit(s.stamp().tick) {
+                if take == Take::Each && !self.admit(s.stamp().tick) {
                     continue;
                 }
                 let c = cycle(self, &s)?;
@@ -264,6 +266,29 @@ impl<X: Args> Process<X> {
             }
         }
         Ok(())
+    }
+
+    /// Waits (at most until `deadline`, or SIGTERM) for what a cycle needs of `input`:
+    /// offers every batch of samples that comes (`batch`, cleared each time, so it does
+    /// not allocate once grown) to `enough` until it says it has what it waits for; returns
+    /// whether it did.
+    pub fn await_input<T: Payload>(
+        &self,
+        input: &Sub<T>,
+        batch: &mut Vec<T>,
+        deadline: Instant,
+        mut enough: impl FnMut(&[T]) -> bool,
+    ) -> Result<bool, IpcError> {
+        loop {
+            input.drain_into(batch)?;
+            if enough(batch) {
+                return Ok(true);
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if !self.running() || left.is_zero() || !input.wait(left)? {
+                return Ok(false);
+            }
+        }
     }
 
     /// Waits (at most until `deadline`, or SIGTERM) for the actuation of the tick `latch`

@@ -30,28 +30,25 @@ fn check(r: libc::c_int, what: impl FnOnce() -> String) -> Result<(), SysError> 
 /// Monotonic time (ns) on this host (`CLOCK_MONOTONIC`): the clock of every `sent_ns`
 /// and of the realtime plant's ticks, shared by all processes of one host.
 pub fn now_ns() -> u64 {
-    let mut ts = libc::timespec {
-        tv_sec: 0,
-        tv_nsec: 0,
-    };
-    // SAFETY: clock_gettime writes one timespec into the valid memory it is given;
-    // CLOCK_MONOTONIC always exists on Linux, so it cannot fail.
-    unsafe {
-        libc::clock_gettime(libc::CLOCK_MONOTONIC, &mut ts);
-    }
-    ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
+    clock_ns(libc::CLOCK_MONOTONIC)
 }
 
 /// CPU time this thread has used (ns, `CLOCK_THREAD_CPUTIME_ID`): what a cycle cost
 /// in compute, without the time it was preempted.
 pub fn thread_cpu_ns() -> u64 {
+    clock_ns(libc::CLOCK_THREAD_CPUTIME_ID)
+}
+
+/// The time of `clock` (ns).
+fn clock_ns(clock: libc::clockid_t) -> u64 {
     let mut ts = libc::timespec {
         tv_sec: 0,
         tv_nsec: 0,
     };
-    // SAFETY: as in `now_ns`; the thread CPU clock exists on Linux.
+    // SAFETY: clock_gettime writes one timespec into the valid memory it is given; the
+    // monotonic and the thread CPU clocks always exist on Linux, so it cannot fail.
     unsafe {
-        libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts);
+        libc::clock_gettime(clock, &mut ts);
     }
     ts.tv_sec as u64 * 1_000_000_000 + ts.tv_nsec as u64
 }

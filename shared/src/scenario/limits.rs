@@ -122,10 +122,6 @@ pub const MIN_WORKPIECE_AREA: f64 = 1e-4;
 /// farthest vertex (a uniform plate has a third to a half of it).
 pub const INERTIA_PLATE_FRACTION: f64 = 0.1;
 
-/// Width of a link drawn as a rectangle (m), for its inertia bounds (as in the record's
-/// `shapes.csv`).
-pub const LINK_WIDTH: f64 = 0.04;
-
 /// Length of a link (m).
 pub const LINK_LENGTH: [f64; 2] = [1e-3, 2.0];
 

@@ -335,6 +335,18 @@ pub struct Stamp {
     pub sent_ns: u64,
 }
 
+impl Stamp {
+    /// The stamp of tick `tick` of a clock started at 0 with period `period_ns`, not sent
+    /// yet (`sent_ns` 0): what a simulated or replayed boundary stamps.
+    pub const fn of_tick(tick: u64, period_ns: u64) -> Self {
+        Self {
+            tick,
+            tick_ns: tick * period_ns,
+            sent_ns: 0,
+        }
+    }
+}
+
 mod boundary;
 mod control;
 mod record;

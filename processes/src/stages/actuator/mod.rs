@@ -66,7 +66,8 @@
 
 use float_shared::rig::Modulation;
 use float_shared::wire::{
-    self, Health, ServoCommand, Stamp, SupervisorCommand, ValveCommand, JOINTS, NOZZLES,
+    self, Health, HealthState, ServoCommand, Stamp, SupervisorCommand, ValveCommand, JOINTS,
+    NOZZLES,
 };
 
 mod modulation;
@@ -272,6 +273,23 @@ pub struct ActuatorOutputs {
     pub safe_changed: Option<String>,
 }
 
+impl ActuatorOutputs {
+    /// Stamps both commands as sent at `now_ns` (just before they are published).
+    pub fn stamp_sent(&mut self, now_ns: u64) {
+        self.servos.stamp.sent_ns = now_ns;
+        self.valves.stamp.sent_ns = now_ns;
+    }
+
+    /// The actuator's health state these outputs put it in: safe (valves closed, joints
+    /// held) or running.
+    pub fn health_state(&self) -> HealthState {
+        match self.valves.safe {
+            1 => HealthState::Safe,
+            _ => HealthState::Running,
+        }
+    }
+}
+
 /// The actuator process's cycle: its input-selection rule (how long the command of a
 /// tick is awaited, when the wait is over) around [`Actuator`].
 ///
@@ -337,6 +355,19 @@ impl ActuatorStage {
         }
     }
 
+    /// What the hardware gets when the actuator stops: closed valves and held joints for
+    /// the tick after the last one it served (none if it served none).
+    pub fn stop_outputs(&self) -> Option<ActuatorOutputs> {
+        let mut next = self.actuator.last_cycle()?;
+        next.tick += 1;
+        let (valves, servos) = self.actuator.safe_output(next);
+        Some(ActuatorOutputs {
+            servos,
+            valves,
+            safe_changed: None,
+        })
+    }
+
     /// The outputs for hardware tick `tick` ([`Actuator::cycle`]).
     pub fn step(&mut self, tick: Stamp) -> ActuatorOutputs {
         let (valves, servos) = self.actuator.cycle(tick);
@@ -376,11 +407,7 @@ mod tests {
 
     pub(super) fn cmd(tick: u64, n: f64) -> SupervisorCommand {
         SupervisorCommand {
-            stamp: Stamp {
-                tick,
-                tick_ns: tick * 10_000_000,
-                sent_ns: 0,
-            },
+            stamp: Stamp::of_tick(tick, 10_000_000),
             nozzle_n: [n; 8],
             active: 1,
             ..SupervisorCommand::default()
@@ -388,11 +415,7 @@ mod tests {
     }
 
     pub(super) fn stamp(tick: u64) -> Stamp {
-        Stamp {
-            tick,
-            tick_ns: tick * 10_000_000,
-            sent_ns: 0,
-        }
+        Stamp::of_tick(tick, 10_000_000)
     }
 
     #[test]

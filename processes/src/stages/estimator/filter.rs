@@ -2,9 +2,50 @@
 //! Mahalanobis gate, the Kalman update (Joseph form), the process noise of a rigid unit
 //! and the finiteness checks every state passes before it is kept.
 
+use glam::DVec2;
 use nalgebra::{Matrix2, SMatrix, SVector, Vector2};
 
 use super::M6;
+
+/// Fuses bulb readings into the state `x`, `p`: every reading `zs[k]` (position, standard
+/// deviation) is gated first against the prediction `observe(x, k)` (the bulb's predicted
+/// position and its Jacobian), then those within `gate` (a squared Mahalanobis distance)
+/// are fused one after the other, each predicted from the state the previous left.
+/// Returns the readings fused and those rejected as outliers.
+pub(super) fn fuse_bulbs<const N: usize, const B: usize>(
+    x: &mut SVector<f64, N>,
+    p: &mut SMatrix<f64, N, N>,
+    zs: &[Option<(DVec2, f64)>; B],
+    gate: f64,
+    observe: impl Fn(&SVector<f64, N>, usize) -> (DVec2, SMatrix<f64, 2, N>),
+) -> (u64, u64) {
+    let innovation = |x: &SVector<f64, N>, k: usize, zp: DVec2| {
+        let (pr, hj) = observe(x, k);
+        (hj, Vector2::new(zp.x - pr.x, zp.y - pr.y))
+    };
+    let mut accepted = [false; B];
+    let mut outliers = 0;
+    for k in 0..B {
+        if let Some((zp, s)) = zs[k] {
+            let (hj, nu) = innovation(x, k, zp);
+            if mahalanobis(p, &hj, nu, s * s) <= gate {
+                accepted[k] = true;
+            } else {
+                outliers += 1;
+            }
+        }
+    }
+    let mut used = 0;
+    for k in 0..B {
+        if let (true, Some((zp, s))) = (accepted[k], zs[k]) {
+            let (hj, nu) = innovation(x, k, zp);
+            if kalman(x, p, &hj, nu, s * s) {
+                used += 1;
+            }
+        }
+    }
+    (used, outliers)
+}
 
 /// Central-difference Jacobian of a map from `N` states to `M` outputs.
 pub(super) fn jacobian<const N: usize, const M: usize>(

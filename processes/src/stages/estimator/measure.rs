@@ -6,9 +6,8 @@ use float_shared::geom::{rotate, Pose};
 use float_shared::model::{ArmId, TableId};
 use float_shared::wire::{Bulbs, Estimate, MAX_BULBS};
 use glam::DVec2;
-use nalgebra::Vector2;
 
-use super::filter::{all_finite, all_finite_m, kalman, mahalanobis};
+use super::filter::{all_finite, all_finite_m, fuse_bulbs};
 use super::geometry::{jac2, jac_free, unit_bulbs, unit_of_table, PairGeo};
 use super::{Estimator, Free, Pair, AS, M6, M9, MS, RS, V6, V9};
 
@@ -130,32 +129,10 @@ impl Estimator {
         let (mut x, mut p) = (f.x, f.p);
         // Gate every bulb against the prediction first.
         let gate = self.cfg.outlier_sigma * self.cfg.outlier_sigma;
-        let mut accepted = [false; 2];
-        for k in 0..2 {
-            if let Some((zp, s)) = zs[k] {
-                let hj = jac_free(&x, bulbs[k] - rho);
-                let pr = h(&x, bulbs[k]);
-                let nu = Vector2::new(zp.x - pr.x, zp.y - pr.y);
-                if mahalanobis(&p, &hj, nu, s * s) <= gate {
-                    accepted[k] = true;
-                } else {
-                    self.counters.outliers += 1;
-                }
-            }
-        }
-        let mut used = 0;
-        for k in 0..2 {
-            if !accepted[k] {
-                continue;
-            }
-            let (zp, s) = zs[k].unwrap_or_default();
-            let hj = jac_free(&x, bulbs[k] - rho);
-            let pr = h(&x, bulbs[k]);
-            let nu = Vector2::new(zp.x - pr.x, zp.y - pr.y);
-            if kalman(&mut x, &mut p, &hj, nu, s * s) {
-                used += 1;
-            }
-        }
+        let (used, outliers) = fuse_bulbs(&mut x, &mut p, &zs, gate, |x, k| {
+            (h(x, bulbs[k]), jac_free(x, bulbs[k] - rho))
+        });
+        self.counters.outliers += outliers;
         self.counters.bulbs_used += used;
         if used > 0 {
             self.last_seen[u] = Some(t);
@@ -214,33 +191,11 @@ impl Estimator {
         };
         let (mut x, mut p) = (pair.x, pair.p);
         let gate = self.cfg.outlier_sigma * self.cfg.outlier_sigma;
-        let mut accepted = [false; 4];
         let n_valid = zs.iter().flatten().count();
-        for k in 0..4 {
-            if let Some((zp, s)) = zs[k] {
-                let hj = jac2(&x, |x| h(x, k));
-                let pr = h(&x, k);
-                let nu = Vector2::new(zp.x - pr.x, zp.y - pr.y);
-                if mahalanobis(&p, &hj, nu, s * s) <= gate {
-                    accepted[k] = true;
-                } else {
-                    self.counters.outliers += 1;
-                }
-            }
-        }
-        let mut used = 0;
-        for k in 0..4 {
-            if !accepted[k] {
-                continue;
-            }
-            let (zp, s) = zs[k].unwrap_or_default();
-            let hj = jac2(&x, |x| h(x, k));
-            let pr = h(&x, k);
-            let nu = Vector2::new(zp.x - pr.x, zp.y - pr.y);
-            if kalman(&mut x, &mut p, &hj, nu, s * s) {
-                used += 1;
-            }
-        }
+        let (used, outliers) = fuse_bulbs(&mut x, &mut p, &zs, gate, |x, k| {
+            (h(x, k), jac2(x, |x| h(x, k)))
+        });
+        self.counters.outliers += outliers;
         self.counters.bulbs_used += used;
         if used > 0 {
             self.last_seen[RS] = Some(t);

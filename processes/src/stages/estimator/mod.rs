@@ -392,11 +392,7 @@ mod tests {
         };
         for k in 1..3000u64 {
             let mut b = Bulbs {
-                stamp: Stamp {
-                    tick: k,
-                    tick_ns: k * 10_000_000,
-                    sent_ns: 0,
-                },
+                stamp: Stamp::of_tick(k, 10_000_000),
                 valid: (g.uniform() * 64.0) as u32,
                 ..Bulbs::default()
             };

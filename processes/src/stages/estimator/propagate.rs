@@ -7,7 +7,8 @@ use float_shared::kinematics::{self, NJ};
 use super::filter::{rigid_q, symmetrize};
 use super::geometry::rel_pose;
 use super::thrust::Push;
-use super::{Estimator, Free, Pair, M6, M9, RS};
+use super::{Estimator, Free, Pair, M6, RS};
+use nalgebra::{SMatrix, SVector};
 
 /// One propagation step: its ends (ns) and length (s), the joint angles at its end, their
 /// midpoint and mean rates over it, and whether RS is actuated.
@@ -95,29 +96,13 @@ impl Estimator {
         } else {
             Push::default()
         };
-        let mut fm = M6::identity();
-        fm[(0, 3)] = dt;
-        fm[(1, 4)] = dt;
-        fm[(2, 5)] = dt / inertia;
-        x = fm * x;
-        x[2] += w_int * dt;
-        x[0] += push.dc.x;
-        x[1] += push.dc.y;
-        x[2] += push.dth;
-        x[3] += push.dv.x;
-        x[4] += push.dv.y;
-        x[5] += push.dl;
         let scale = if u == RS && active {
             1.0
         } else {
             self.opts.coast_noise_scale
         };
-        let mut qm = rigid_q(dt, qa * scale, qw * scale, inertia);
-        qm[(3, 3)] += push.var_v;
-        qm[(4, 4)] += push.var_v;
-        qm[(5, 5)] += push.var_l;
-        p = fm * p * fm.transpose() + qm;
-        symmetrize(&mut p);
+        let q6 = rigid_q(dt, qa * scale, qw * scale, inertia);
+        advance_rigid(&mut x, &mut p, dt, inertia, w_int, &push, &q6);
         self.free[u] = Some(Free { x, p });
     }
 
@@ -151,36 +136,53 @@ impl Estimator {
         let (mut x, mut p) = (pair.x, pair.p);
         let theta_mid = x[2] + 0.5 * dt * (x[5] / inertia + w_int);
         let push = self.push(ta, tb, theta_mid, rho, mass, inertia);
-        let mut fm = M9::identity();
-        fm[(0, 3)] = dt;
-        fm[(1, 4)] = dt;
-        fm[(2, 5)] = dt / inertia;
-        x = fm * x;
-        x[2] += w_int * dt;
-        x[0] += push.dc.x;
-        x[1] += push.dc.y;
-        x[2] += push.dth;
-        x[3] += push.dv.x;
-        x[4] += push.dv.y;
-        x[5] += push.dl;
         let scale = if active {
             1.0
         } else {
             self.opts.coast_noise_scale
         };
         let q6 = rigid_q(dt, qa * scale, qw * scale, inertia);
-        let mut qm = M9::zeros();
-        qm.fixed_view_mut::<6, 6>(0, 0).copy_from(&q6);
-        qm[(3, 3)] += push.var_v;
-        qm[(4, 4)] += push.var_v;
-        qm[(5, 5)] += push.var_l;
+        advance_rigid(&mut x, &mut p, dt, inertia, w_int, &push, &q6);
         // The latch holds: the relative pose only creeps.
-        qm[(6, 6)] = 1e-10 * dt;
-        qm[(7, 7)] = 1e-10 * dt;
-        qm[(8, 8)] = 1e-9 * dt;
-        p = fm * p * fm.transpose() + qm;
-        symmetrize(&mut p);
+        p[(6, 6)] += 1e-10 * dt;
+        p[(7, 7)] += 1e-10 * dt;
+        p[(8, 8)] += 1e-9 * dt;
         let (table, arm) = (pair.table, pair.arm);
         self.pair = Some(Pair { table, arm, x, p });
     }
+}
+
+/// Advances the rigid part of a filter's state (its first six: the centre of mass x, y,
+/// the angle, the velocity vx, vy and the angular momentum L; a pair's relative pose
+/// after them stays) over `dt`: it coasts, turns by `w_int` (Eq. (6), the joints' motion)
+/// and takes the thrust's `push`; the covariance grows by the rigid process noise `q6` and
+/// the push's own uncertainty.
+fn advance_rigid<const N: usize>(
+    x: &mut SVector<f64, N>,
+    p: &mut SMatrix<f64, N, N>,
+    dt: f64,
+    inertia: f64,
+    w_int: f64,
+    push: &Push,
+    q6: &M6,
+) {
+    let mut fm = SMatrix::<f64, N, N>::identity();
+    fm[(0, 3)] = dt;
+    fm[(1, 4)] = dt;
+    fm[(2, 5)] = dt / inertia;
+    *x = fm * *x;
+    x[2] += w_int * dt;
+    x[0] += push.dc.x;
+    x[1] += push.dc.y;
+    x[2] += push.dth;
+    x[3] += push.dv.x;
+    x[4] += push.dv.y;
+    x[5] += push.dl;
+    let mut qm = SMatrix::<f64, N, N>::zeros();
+    qm.fixed_view_mut::<6, 6>(0, 0).copy_from(q6);
+    qm[(3, 3)] += push.var_v;
+    qm[(4, 4)] += push.var_v;
+    qm[(5, 5)] += push.var_l;
+    *p = fm * *p * fm.transpose() + qm;
+    symmetrize(p);
 }

@@ -24,6 +24,7 @@
 //! restarted recorder reports as the gap in the ticks between its files.
 
 pub mod csv_out;
+pub mod inputs;
 pub mod mcap_out;
 pub mod rows;
 
@@ -173,6 +174,21 @@ pub struct Gap {
     pub missing_ticks: u64,
 }
 
+impl std::fmt::Display for Gap {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{} ticks missing from tick ", self.missing_ticks)?;
+        match (self.after_tick, self.after_t) {
+            (Some(k), Some(t)) => write!(f, "{k} (t = {t:.3} s)")?,
+            _ => write!(f, "(none recorded)")?,
+        }
+        write!(
+            f,
+            " to tick {} (t = {:.3} s)",
+            self.resumed_tick, self.resumed_t
+        )
+    }
+}
+
 impl Recorder {
     /// Opens the records of a run in `dir`: `run.mcap` (a restarted recorder: the next
     /// free `run.<n>.mcap`) and the CSV files (a restarted recorder appends to them).
@@ -274,6 +290,12 @@ impl Recorder {
     /// The gap a restarted recorder found (after its first tick).
     pub fn gap(&self) -> Option<Gap> {
         self.gap
+    }
+
+    /// What the recorder took, for its last health message.
+    pub fn stop_line(&self) -> String {
+        let p = self.progress(0);
+        format!("recorded {} samples ({} missing ticks)", p.samples, p.lost)
     }
 
     /// Each service's name and what was recorded of it.

@@ -143,11 +143,7 @@ mod tests {
         let w = World::initial(sc);
         let sys = w.systems(&sc.model);
         let mut e = Estimate {
-            stamp: Stamp {
-                tick,
-                tick_ns: tick * 10_000_000,
-                sent_ns: 0,
-            },
+            stamp: Stamp::of_tick(tick, 10_000_000),
             valid: 7,
             q: w.robot.q,
             ..Estimate::default()

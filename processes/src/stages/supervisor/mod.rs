@@ -27,7 +27,8 @@ use float_shared::plan::Plan;
 use float_shared::rig::SupervisorConfig;
 use float_shared::scenario::{Scenario, Step};
 use float_shared::wire::{
-    EncoderFrame, Estimate, Membership, Primitive, RunState, SupervisorCommand, SupervisorStatus,
+    EncoderFrame, Estimate, HealthState, Membership, Primitive, RunState, SupervisorCommand,
+    SupervisorStatus,
 };
 use float_shared::world::World;
 
@@ -119,6 +120,14 @@ pub struct SupervisorOutputs {
     pub stale_switches: Option<u64>,
 }
 
+impl SupervisorOutputs {
+    /// Stamps the status and the command as sent at `now_ns` (just before publishing).
+    pub fn stamp_sent(&mut self, now_ns: u64) {
+        self.status.stamp.sent_ns = now_ns;
+        self.command.stamp.sent_ns = now_ns;
+    }
+}
+
 impl Supervisor {
     /// A supervisor for `scenario`; `prismatic_s` is how long a prismatic joint takes.
     pub fn new(scenario: &Scenario, cfg: &SupervisorConfig, prismatic_s: f64) -> Self {
@@ -199,6 +208,16 @@ impl Supervisor {
     pub fn failure(&self) -> Option<&str> {
         match &self.phase {
             Phase::Failed(m) => Some(m),
+            _ => None,
+        }
+    }
+
+    /// How the scenario ended, as the process reports it on its health: failed with the
+    /// error, or stopped when done; none while it runs.
+    pub fn outcome(&self) -> Option<(HealthState, String)> {
+        match &self.phase {
+            Phase::Failed(m) => Some((HealthState::Failed, format!("failed: {m}"))),
+            Phase::Done => Some((HealthState::Stopped, "scenario done".into())),
             _ => None,
         }
     }

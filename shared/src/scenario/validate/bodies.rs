@@ -7,7 +7,7 @@ use std::collections::HashMap;
 use glam::DVec2;
 
 use super::values::{angle, count, mass, name, point, pose, positive, sig, within};
-use crate::model::{ArmModel, TableModel, WorkpieceModel};
+use crate::model::{link_rect, ArmModel, TableModel, WorkpieceModel};
 use crate::scenario::limits::*;
 use crate::scenario::polygon;
 use crate::scenario::text::{num, quote, Problems};
@@ -137,18 +137,12 @@ pub(super) fn arm(a: &ArmModel, an: &str, out: &mut Problems) {
         let com_ok = point(l.com, &format!("{p}.com"), out);
         // The link drawn as a rectangle along its length (link 3 out to the gripper), as
         // in the record's shapes.
-        let len = if i == 2 && a.gripper.p.x.abs() <= MAX_COORD {
-            a.gripper.p.x.max(l.length)
+        let len = if a.gripper.p.x.abs() <= MAX_COORD {
+            a.drawn_length(i)
         } else {
             l.length
         };
-        let h = LINK_WIDTH / 2.0;
-        let rect = [
-            DVec2::new(0.0, -h),
-            DVec2::new(len, -h),
-            DVec2::new(len, h),
-            DVec2::new(0.0, h),
-        ];
+        let rect = link_rect(len);
         let shape = (len_ok && com_ok).then_some((&rect[..], l.com));
         inertia(
             l.inertia,

@@ -213,10 +213,20 @@ pub(in crate::scenario) fn steps(raw: &ScenarioFile, index: &Index, out: &mut Pr
                 part,
                 duration: d,
                 dwell,
-                ms_rates,
+                ms_rates: r,
+                ..
+            }
+            | Step::PDR {
+                part,
+                duration: d,
+                dwell,
+                as_rates: r,
                 ..
             } => {
                 wp(part, out);
+                if let Step::PDR { slot: s, .. } = st {
+                    slot(s, out);
+                }
                 if duration(*d, 1e-2, out) {
                     total += d;
                     integrated += d;
@@ -224,25 +234,12 @@ pub(in crate::scenario) fn steps(raw: &ScenarioFile, index: &Index, out: &mut Pr
                 if dwell_ok(*dwell, out) {
                     total += dwell;
                 }
-                rates(ms_rates, &format!("{p}.ms_rates"), out);
-            }
-            Step::PDR {
-                part,
-                slot: s,
-                duration: d,
-                dwell,
-                as_rates,
-            } => {
-                wp(part, out);
-                slot(s, out);
-                if duration(*d, 1e-2, out) {
-                    total += d;
-                    integrated += d;
-                }
-                if dwell_ok(*dwell, out) {
-                    total += dwell;
-                }
-                rates(as_rates, &format!("{p}.as_rates"), out);
+                let key = if matches!(st, Step::PDK { .. }) {
+                    "ms_rates"
+                } else {
+                    "as_rates"
+                };
+                rates(r, &format!("{p}.{key}"), out);
             }
             Step::Wait { duration: d } => {
                 if duration(*d, 1e-3, out) {
