@@ -4,6 +4,7 @@
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
 
+use float_tests::record_check::{check_derivatives, check_momentum, ThrustHold};
 use float_tests::{float, read_bodies, read_events, read_numeric, repo, BodyRow, Scratch};
 
 const DT: f64 = 0.005;
@@ -27,37 +28,6 @@ fn default_run() -> &'static PathBuf {
         );
         dir
     })
-}
-
-fn cross(ax: f64, ay: f64, bx: f64, by: f64) -> f64 {
-    ax * by - ay * bx
-}
-
-/// Total linear momentum and angular momentum about the origin of one time group.
-fn momentum(group: &[(String, BodyRow)]) -> (f64, f64, f64) {
-    let mut p = (0.0, 0.0, 0.0);
-    for (_, b) in group {
-        p.0 += b.mass * b.vx;
-        p.1 += b.mass * b.vy;
-        p.2 += b.mass * cross(b.x, b.y, b.vx, b.vy) + b.inertia * b.omega;
-    }
-    p
-}
-
-/// The propulsion intervals: from a P/PDK/PDR step's start to its end (P) or its
-/// docking (PDK/PDR).
-fn propulsions(events: &[std::collections::BTreeMap<String, String>]) -> Vec<(f64, f64)> {
-    let mut out = Vec::new();
-    let mut start = None;
-    for e in events {
-        let t: f64 = e["t"].parse().unwrap();
-        match (e["primitive"].as_str(), e["event"].as_str()) {
-            ("P" | "PDK" | "PDR", "start") => start = Some(t),
-            ("P", "end") | ("PDK" | "PDR", "dock-") => out.push((start.take().unwrap(), t)),
-            _ => {}
-        }
-    }
-    out
 }
 
 #[test]
@@ -95,124 +65,50 @@ fn files_have_the_documented_headers_and_every_body() {
 #[test]
 fn momentum_is_conserved_outside_propulsion_and_changes_by_the_thrust_impulse() {
     let dir = default_run();
-    let (_, groups) = read_bodies(&dir.join("bodies.csv"));
+    // A propulsion's thrust starts with a jump at its start event.
     let events = read_events(&dir.join("events.csv"));
-    let props = propulsions(&events);
-    assert_eq!(props.len(), 3, "two PDK and one PDR");
-    let mom: Vec<(f64, (f64, f64, f64))> = groups.iter().map(|g| (g[0].1.t, momentum(g))).collect();
-    let scale_p = mom.iter().map(|(_, m)| m.0.hypot(m.1)).fold(0.0, f64::max);
-    let scale_l = mom.iter().map(|(_, m)| m.2.abs()).fold(0.0, f64::max);
+    let starts: Vec<f64> = events
+        .iter()
+        .filter(|e| e["event"] == "start" && e["primitive"].starts_with('P'))
+        .map(|e| e["t"].parse().unwrap())
+        .collect();
+    assert_eq!(starts.len(), 3, "two PDK and one PDR");
+    let r = check_momentum(dir, ThrustHold::Linear, &starts);
+    println!("{r}");
     assert!(
-        scale_p > 0.01 && scale_l > 0.01,
-        "the assembly moves: {scale_p} {scale_l}"
+        r.scale_p > 0.01 && r.scale_l > 0.01,
+        "the assembly moves: {} {}",
+        r.scale_p,
+        r.scale_l
     );
-    let inside = |a: f64, b: f64| props.iter().any(|&(s, e)| a >= s - 1e-9 && b <= e + 1e-9);
-    let (mut worst_p, mut worst_l) = (0.0f64, 0.0f64);
-    for w in mom.windows(2) {
-        let ((ta, a), (tb, b)) = (w[0], w[1]);
-        if inside(ta, tb) {
-            continue;
-        }
-        worst_p = worst_p.max((b.0 - a.0).hypot(b.1 - a.1) / scale_p);
-        worst_l = worst_l.max((b.2 - a.2).abs() / scale_l);
-    }
-    println!("outside propulsion: largest relative step in P {worst_p:.2e}, in L {worst_l:.2e}");
-    assert!(worst_p < 1e-9 && worst_l < 1e-9);
-
-    // During each propulsion: the change of momentum equals the thrust impulse, and the
-    // change of angular momentum the integral of the thrust moments about the origin.
-    let (_, thrust) = read_numeric(&dir.join("thrust.csv"));
-    for &(s, e) in &props {
-        let at = |t: f64| mom.iter().find(|(tt, _)| (tt - t).abs() < 1e-9).unwrap().1;
-        let (a, b) = (at(s), at(e));
-        let mut imp = (0.0, 0.0, 0.0);
-        let rows: Vec<&Vec<f64>> = thrust
-            .iter()
-            .filter(|r| r[0] >= s - 1e-9 && r[0] <= e + 1e-9)
-            .collect();
-        let val = |r: &Vec<f64>| {
-            let (f1, f2) = ((r[1], r[2]), (r[3], r[4]));
-            (
-                f1.0 + f2.0,
-                f1.1 + f2.1,
-                cross(r[5], r[6], f1.0, f1.1) + cross(r[7], r[8], f2.0, f2.1),
-            )
-        };
-        // The last row at t = e is the one just before the propulsion ended; rows after
-        // it at the same time belong to the docking (zero thrust).
-        let mut prev: Option<(f64, (f64, f64, f64))> = None;
-        let mut end_seen = false;
-        for r in rows {
-            if end_seen {
-                break;
-            }
-            let v = val(r);
-            if let Some((tp, vp)) = prev {
-                let h = r[0] - tp;
-                imp.0 += 0.5 * h * (v.0 + vp.0);
-                imp.1 += 0.5 * h * (v.1 + vp.1);
-                imp.2 += 0.5 * h * (v.2 + vp.2);
-            }
-            if (r[0] - e).abs() < 1e-9 {
-                end_seen = true;
-            }
-            prev = Some((r[0], v));
-        }
-        let dp = ((b.0 - a.0) - imp.0).hypot((b.1 - a.1) - imp.1);
-        let dl = ((b.2 - a.2) - imp.2).abs();
-        println!(
-            "propulsion {s:.2}-{e:.2} s: impulse ({:.6}, {:.6}) N s, moment {:.6} N m s; mismatch {dp:.2e}, {dl:.2e}",
-            imp.0, imp.1, imp.2
-        );
-        // The trapezoidal rule is exact for the linear force; the moment is a polynomial of
-        // higher degree, integrated with an O(dt^2) error.
-        assert!(
-            dp < 1e-9 * scale_p.max(1e-3),
-            "linear impulse mismatch {dp}"
-        );
-        assert!(
-            dl < 1e-6 * scale_l.max(1e-3),
-            "angular impulse mismatch {dl}"
-        );
-        assert!(imp.0.hypot(imp.1) > 1e-4, "the propulsion pushes");
-    }
+    assert_eq!(r.bursts, 3, "two PDK and one PDR");
+    assert!(r.free_steps > 5000 && r.pushed_steps > 5000);
+    assert!(r.largest_impulse > 1e-4, "the propulsions push");
+    // Outside propulsion the planner's momentum is exact.
+    assert!(r.free_p < 1e-9 && r.free_l < 1e-9);
+    // Over each propulsion the change of momentum equals the thrust impulse: the
+    // trapezoidal rule is exact for the linear force; the moment is a polynomial of
+    // higher degree, integrated with an O(dt^2) error.
+    assert!(r.burst_p < 1e-9, "linear impulse mismatch {}", r.burst_p);
+    assert!(r.burst_l < 1e-6, "angular impulse mismatch {}", r.burst_l);
 }
 
 #[test]
 fn every_velocity_is_the_derivative_of_its_pose() {
     let dir = default_run();
-    let (_, groups) = read_bodies(&dir.join("bodies.csv"));
     let events = read_events(&dir.join("events.csv"));
     // Impulses and the ends of primitives (where accelerations jump) are excluded.
-    let marks: Vec<f64> = events.iter().map(|e| e["t"].parse().unwrap()).collect();
-    let near_mark = |a: f64, b: f64| marks.iter().any(|&m| m >= a - 1e-9 && m <= b + 1e-9);
-    let mut worst: f64 = 0.0;
-    let mut checked = 0;
-    for w in groups.windows(5) {
-        let ts: Vec<f64> = w.iter().map(|g| g[0].1.t).collect();
-        let h = ts[2] - ts[1];
-        if near_mark(ts[0], ts[4]) || ts.windows(2).any(|p| ((p[1] - p[0]) - h).abs() > 1e-9) {
-            continue;
-        }
-        for i in 0..w[2].len() {
-            let r: Vec<&BodyRow> = w.iter().map(|g| &g[i].1).collect();
-            // Fourth-order central difference: error O(h^4).
-            let d = |f: &dyn Fn(&BodyRow) -> f64| {
-                (8.0 * (f(r[3]) - f(r[1])) - (f(r[4]) - f(r[0]))) / (12.0 * h)
-            };
-            let fd = [d(&|b| b.x), d(&|b| b.y), d(&|b| b.theta)];
-            let v = [r[2].vx, r[2].vy, r[2].omega];
-            for k in 0..3 {
-                worst = worst.max((fd[k] - v[k]).abs());
-            }
-            checked += 1;
-        }
-    }
-    println!("{checked} body samples: largest |finite difference - velocity| = {worst:.2e}");
-    assert!(checked > 100_000);
+    let marks: Vec<(f64, f64)> = events
+        .iter()
+        .map(|e| e["t"].parse().unwrap())
+        .map(|t| (t, t))
+        .collect();
+    let r = check_derivatives(dir, &marks, |_| false);
+    println!("{r}");
+    assert!(r.checked > 100_000);
     // Fourth-order differences at dt = 5 ms: truncation of order 1e-9 here; a wrong
     // velocity (a sign, a missing term) shows as 1e-4 or more.
-    assert!(worst < 1e-7, "{worst}");
+    assert!(r.worst < 1e-7, "{}", r.worst);
 }
 
 #[test]

@@ -6,6 +6,7 @@ use std::collections::BTreeMap;
 use std::path::PathBuf;
 use std::sync::OnceLock;
 
+use float_tests::record_check::{check_derivatives, check_momentum, thrust_switches, ThrustHold};
 use float_tests::{f, float, read_bodies, read_numeric, repo, summary, BodyRow, TestRig};
 
 /// The default L assembly, run once for the tests of this file.
@@ -66,62 +67,55 @@ fn the_l_assembly_closes_the_loop_through_all_processes() {
     assert!(rtf > 1.0);
 }
 
-fn cross(ax: f64, ay: f64, bx: f64, by: f64) -> f64 {
-    ax * by - ay * bx
-}
-
 #[test]
-fn the_plants_ground_truth_conserves_momentum_apart_from_thrust() {
+fn the_plants_ground_truth_obeys_the_record_checks_of_a_plan() {
     let (_, dir) = l_run();
-    let (_, groups) = read_bodies(&dir.join("bodies.csv"));
-    let (_, thrust) = read_numeric(&dir.join("thrust.csv"));
-    let mom = |g: &Vec<(String, BodyRow)>| {
-        let mut p = (0.0, 0.0, 0.0);
-        for (_, b) in g {
-            p.0 += b.mass * b.vx;
-            p.1 += b.mass * b.vy;
-            p.2 += b.mass * cross(b.x, b.y, b.vx, b.vy) + b.inertia * b.omega;
-        }
-        p
-    };
-    let forces: BTreeMap<u64, [f64; 4]> = thrust
-        .iter()
-        .map(|r| ((r[0] * 1e6).round() as u64, [r[1], r[2], r[3], r[4]]))
-        .collect();
-    let m: Vec<(f64, (f64, f64, f64))> = groups.iter().map(|g| (g[0].1.t, mom(g))).collect();
-    let scale = m.iter().map(|(_, p)| p.0.hypot(p.1)).fold(1e-3, f64::max);
-    let scale_l = m.iter().map(|(_, p)| p.2.abs()).fold(1e-3, f64::max);
-    let (mut worst_free_p, mut worst_free_l, mut worst_thrust) = (0.0f64, 0.0f64, 0.0f64);
-    let (mut free, mut pushed) = (0, 0);
-    for w in m.windows(2) {
-        let ((ta, a), (tb, b)) = (w[0], w[1]);
-        let fo = forces
-            .get(&((ta * 1e6).round() as u64))
-            .copied()
-            .unwrap_or([0.0; 4]);
-        let h = tb - ta;
-        let imp = ((fo[0] + fo[2]) * h, (fo[1] + fo[3]) * h);
-        let dp = ((b.0 - a.0) - imp.0).hypot((b.1 - a.1) - imp.1);
-        if fo.iter().all(|x| *x == 0.0) {
-            free += 1;
-            worst_free_p = worst_free_p.max(dp / scale);
-            worst_free_l = worst_free_l.max((b.2 - a.2).abs() / scale_l);
-        } else {
-            pushed += 1;
-            worst_thrust = worst_thrust.max(dp / scale);
-        }
-    }
-    println!(
-        "{free} free ticks: largest relative step of P {worst_free_p:.2e}, of L {worst_free_l:.2e}; \
-         {pushed} thrust ticks: largest |dP - impulse| / |P| {worst_thrust:.2e}"
+    // Momentum: the run's thrust rows are each tick's mean force, held over the tick, at
+    // the thrusters' points at the tick's start.
+    let r = check_momentum(dir, ThrustHold::Constant, &[]);
+    println!("{r}");
+    assert!(r.free_steps > 1000 && r.pushed_steps > 1000);
+    assert!(r.largest_impulse > 1e-3, "the propulsions push");
+    // The plant keeps momentum exact between impulses (its momentum form): free steps at
+    // rounding, seen here ~1e-15. Under thrust the linear impulse is exact (the mean force
+    // times the tick); the moment is taken at the points of the tick's start while the
+    // base moves and turns during the tick, an O(h v) error, seen here ~1e-6 of the
+    // largest angular momentum per propulsion. A missing or wrong impulse (a sign, a
+    // thrust tick off by one, a point of action misplaced by a centimetre) is 1e-3 or more.
+    assert!(r.free_p < 1e-11 && r.free_l < 1e-11, "free motion: {r}");
+    assert!(r.pushed_p < 1e-11, "linear impulse: {r}");
+    assert!(r.burst_l < 1e-4, "angular impulse: {r}");
+    // Velocities: the fourth-order differences of the poses, away from where an
+    // acceleration jumps: the latch's events and every tick in which the thrust switches
+    // (the valves' pulses make the acceleration jump within the tick). The bodies the
+    // servos move (the robot's, and the parts it holds at some time) are not checked at
+    // the tick's spacing: the servos track a staircase of per-tick set points, so their
+    // motion between ticks is not smooth enough for a difference of five ticks (seen here:
+    // errors of 1e-3 to 2e-2 in most ticks); the plant's own tests check them at the
+    // physics rate.
+    let h = 0.01;
+    let mut marks: Vec<(f64, f64)> = thrust_switches(dir).iter().map(|t| (*t, t + h)).collect();
+    let mut held = vec!["base".to_string()];
+    held.extend(
+        ["A", "B"]
+            .iter()
+            .flat_map(|a| (1..=3).map(move |i| format!("{a}{i}"))),
     );
-    assert!(free > 1000 && pushed > 1000);
-    // The plant integrates the multibody equations with RK4 and stiff joint servos, so its
-    // momentum is conserved to its integration accuracy, not to rounding as the planner's:
-    // seen here 5e-7 of the largest momentum in one tick, worst at the start of a self
-    // motion. A missing or wrong impulse (a sign, a thrust tick off by one) is 1e-3 or more.
-    assert!(worst_free_p < 1e-5 && worst_free_l < 1e-5);
-    assert!(worst_thrust < 1e-5);
+    float_shared::records::PLANT_EVENTS
+        .for_each(dir, |e, _| {
+            marks.push((e.t, e.t + h));
+            if let ("pickup", Some(part)) = (e.event.as_str(), e.part) {
+                held.push(part);
+            }
+            Ok(())
+        })
+        .unwrap();
+    let d = check_derivatives(dir, &marks, |name| held.iter().any(|h| h == name));
+    println!("{d}");
+    assert!(d.checked > 30_000);
+    // Seen here: at most 6e-7 (a table just after a release); a wrong velocity (the
+    // frame's instead of the centre of mass's, a sign) is 1e-4 or more.
+    assert!(d.worst < 1e-5, "{d}");
 }
 
 #[test]

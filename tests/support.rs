@@ -7,6 +7,8 @@
 
 #![warn(missing_docs)]
 
+pub mod record_check;
+
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output};
