@@ -1,12 +1,15 @@
 //! Reading an output folder: the rows of `bodies.csv`, `shapes.csv`, `systems.csv`,
-//! `nozzles.csv` and `events.csv`, each checked, gathered into a `Data`.
+//! `nozzles.csv` and `events.csv`, each checked, gathered into a `Data`; and, in a run
+//! folder of `float up`, `estimates.csv`, `actuation.csv` and `plant_events.csv`
+//! (a [`Run`]).
 
 use std::collections::HashMap;
 use std::path::Path;
 
 use anyhow::{bail, Result};
 use float_shared::records::{
-    TableError, BODIES, EVENTS, NOZZLES, SHAPES, SYSTEMS as SYSTEMS_TABLE,
+    TableError, ACTUATION, BODIES, ESTIMATES, EVENTS, NOZZLES, PLANT_EVENTS, SHAPES,
+    SYSTEMS as SYSTEMS_TABLE,
 };
 
 /// An error on row `line` of `table`'s file in `dir`.
@@ -62,16 +65,24 @@ pub(super) struct SystemRow {
     pub(super) t: f64,
     pub(super) x: f64,
     pub(super) y: f64,
+    pub(super) theta: f64,
     pub(super) vx: f64,
     pub(super) vy: f64,
     pub(super) omega: f64,
 }
 
+impl SystemRow {
+    /// `[x, y, theta, vx, vy, omega]`, in the order of an estimate's state.
+    pub(super) fn state(&self) -> [f64; 6] {
+        [self.x, self.y, self.theta, self.vx, self.vy, self.omega]
+    }
+}
+
 /// One row of `events.csv` (what the plots use of it).
 pub(super) struct Event {
     pub(super) t: f64,
-    step: u64,
-    primitive: String,
+    pub(super) step: u64,
+    pub(super) primitive: String,
     pub(super) event: String,
 }
 
@@ -96,7 +107,59 @@ pub(super) struct Data {
     /// Rows of `nozzles.csv`: time and the eight thrusts.
     pub(super) nozzles: Vec<(f64, [f64; 8])>,
     pub(super) events: Vec<Event>,
+    /// The closed-loop files of a run folder, when the folder has all three.
+    pub(super) run: Option<Run>,
 }
+
+/// One row of `estimates.csv`: the estimator's output at a tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct EstimateSample {
+    pub(super) t: f64,
+    /// Bit per system: valid (RS 1, MS 2, AS 4).
+    pub(super) valid: u32,
+    /// Per system (RS, MS, AS): `[x, y, theta, vx, vy, omega]`.
+    pub(super) state: [[f64; 6]; 3],
+    /// Per system: the standard deviations of x, y, theta (the square roots of the
+    /// filter's variances).
+    pub(super) sigma: [[f64; 3]; 3],
+}
+
+/// One row of `actuation.csv`: what the hardware applied over a tick.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub(super) struct ActuationSample {
+    pub(super) t: f64,
+    /// The command came in time.
+    pub(super) fresh: bool,
+    /// The dead-man's safe state: valves closed, joints held.
+    pub(super) safe: bool,
+    /// Valve-seconds open over the tick, summed over the eight nozzles.
+    pub(super) valves_open_s: f64,
+    pub(super) joints_held: bool,
+}
+
+/// One row of `plant_events.csv` (what the plots use of it).
+#[derive(Clone, Debug, PartialEq)]
+pub(super) struct PlantEvent {
+    pub(super) t: f64,
+    /// `capture`, `pickup`, `release`, `unlatch`, `join`, `gripper_fault`.
+    pub(super) event: String,
+    pub(super) arm: String,
+    pub(super) table: Option<String>,
+    pub(super) part: Option<String>,
+    /// A capture's centering: how far it moved the table (m) and turned it (rad).
+    pub(super) offset_m: Option<f64>,
+    pub(super) offset_rad: Option<f64>,
+}
+
+/// The closed-loop files of a run folder.
+pub(super) struct Run {
+    pub(super) estimates: Vec<EstimateSample>,
+    pub(super) actuation: Vec<ActuationSample>,
+    pub(super) plant_events: Vec<PlantEvent>,
+}
+
+/// The files that make a folder a closed-loop run's, all three needed.
+pub(super) const RUN_FILES: [&str; 3] = [ESTIMATES.file, ACTUATION.file, PLANT_EVENTS.file];
 
 /// The systems of `systems.csv`, in the order of `Data::systems`.
 const SYSTEMS: [&str; 3] = ["RS", "MS", "AS"];
@@ -117,6 +180,15 @@ impl Data {
             systems: read_systems(dir)?,
             nozzles: read_nozzles(dir)?,
             events: read_events(dir)?,
+            run: if RUN_FILES.iter().all(|f| dir.join(f).is_file()) {
+                Some(Run {
+                    estimates: read_estimates(dir)?,
+                    actuation: read_actuation(dir)?,
+                    plant_events: read_plant_events(dir)?,
+                })
+            } else {
+                None
+            },
         })
     }
 
@@ -263,6 +335,7 @@ fn read_systems(dir: &Path) -> Result<[Vec<SystemRow>; 3]> {
             ("t", r.t),
             ("x", r.x),
             ("y", r.y),
+            ("theta", r.theta),
             ("vx", r.vx),
             ("vy", r.vy),
             ("omega", r.omega),
@@ -272,6 +345,7 @@ fn read_systems(dir: &Path) -> Result<[Vec<SystemRow>; 3]> {
             t: r.t,
             x: r.x,
             y: r.y,
+            theta: r.theta,
             vx: r.vx,
             vy: r.vy,
             omega: r.omega,
@@ -319,6 +393,68 @@ fn read_events(dir: &Path) -> Result<Vec<Event>> {
         Ok(())
     })?;
     Ok(events)
+}
+
+fn read_estimates(dir: &Path) -> Result<Vec<EstimateSample>> {
+    let mut rows: Vec<EstimateSample> = Vec::new();
+    ESTIMATES.for_each(dir, |r, line| {
+        // A non-finite value is kept (the supervisor holds on it); the plots leave it out.
+        finite(dir, ESTIMATES.file, line, &[("t", r.t)])?;
+        if rows.last().is_some_and(|p| r.t < p.t) {
+            let msg = "time earlier than the previous row's";
+            return Err(row_error(dir, ESTIMATES.file, line, msg));
+        }
+        rows.push(EstimateSample {
+            t: r.t,
+            valid: r.valid,
+            state: r.systems.map(|s| s.state),
+            sigma: r.systems.map(|s| s.sigma),
+        });
+        Ok(())
+    })?;
+    Ok(rows)
+}
+
+fn read_actuation(dir: &Path) -> Result<Vec<ActuationSample>> {
+    let mut rows = Vec::new();
+    ACTUATION.for_each(dir, |r, line| {
+        let v = [("t", r.t), ("valves_open_s", r.valves_open_s)];
+        finite(dir, ACTUATION.file, line, &v)?;
+        rows.push(ActuationSample {
+            t: r.t,
+            fresh: r.fresh != 0,
+            safe: r.safe != 0,
+            valves_open_s: r.valves_open_s,
+            joints_held: r.joints_held != 0,
+        });
+        Ok(())
+    })?;
+    Ok(rows)
+}
+
+fn read_plant_events(dir: &Path) -> Result<Vec<PlantEvent>> {
+    let mut rows = Vec::new();
+    PLANT_EVENTS.for_each(dir, |r, line| {
+        let mut v = vec![("t", r.t)];
+        v.extend(r.offset_m.map(|x| ("offset_m", x)));
+        v.extend(r.offset_rad.map(|x| ("offset_rad", x)));
+        finite(dir, PLANT_EVENTS.file, line, &v)?;
+        if r.event.is_empty() {
+            let msg = "column `event` is empty";
+            return Err(row_error(dir, PLANT_EVENTS.file, line, msg));
+        }
+        rows.push(PlantEvent {
+            t: r.t,
+            event: r.event,
+            arm: r.arm,
+            table: r.table,
+            part: r.part,
+            offset_m: r.offset_m,
+            offset_rad: r.offset_rad,
+        });
+        Ok(())
+    })?;
+    Ok(rows)
 }
 
 #[cfg(test)]

@@ -1,6 +1,6 @@
 //! The rates plot (`rates.svg`, `rates.png`): the strip of primitives and impulsive
-//! events above stacked panels of the system rates and the nozzle thrusts, sharing the
-//! time axis.
+//! events above stacked panels sharing the time axis: the robot system's rates, the
+//! tables' rates on their own axes (mm/s), and the nozzle thrusts.
 
 use anyhow::Result;
 use plotters::coord::Shift;
@@ -8,11 +8,13 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, VPos};
 
 use super::data::{Data, SystemRow};
-use super::style::{
-    decimate, font, font_at, primitive_color, tick, GRID, NOZZLE_COLORS, SYSTEM_COLORS, TEXT,
+use super::style::{decimate, font, font_at, tick, GRID, NOZZLE_COLORS, SYSTEM_COLORS};
+use super::timeline::{
+    draw_strip, impulsive_events, mark_steps_and_events, padded_range, shade_spans,
 };
 
-pub(super) const RATES_SIZE: (u32, u32) = (1600, 1500);
+/// The size of the rates plot (pixels).
+pub(super) const RATES_SIZE: (u32, u32) = (1600, 1900);
 const RATES_LEGEND_WIDTH: u32 = 190;
 const RATES_Y_LABELS: u32 = 95;
 const RATES_X_LABELS: u32 = 55;
@@ -22,24 +24,26 @@ const STRIP_HEIGHT: u32 = 100;
 type Series = (String, RGBColor, Vec<(f64, f64)>);
 
 /// One stacked panel: a y description and its series.
-struct Panel {
-    y_desc: &'static str,
-    series: Vec<Series>,
+pub(super) struct Panel {
+    pub(super) y_desc: &'static str,
+    pub(super) series: Vec<Series>,
     /// Whether the range starts at zero (thrusts).
-    from_zero: bool,
+    pub(super) from_zero: bool,
 }
 
-fn rate_panels(data: &Data) -> Vec<Panel> {
-    let sys = |f: fn(&SystemRow) -> f64| -> Vec<Series> {
-        ["RS (robot)", "MS (material)", "AS (assembly)"]
+/// The panels of the rates plot: the robot system's rates (m/s, deg/s), the tables'
+/// rates on their own axes (mm/s, deg/s: they are slower by an order of magnitude or
+/// more), and the thrusts of the two thrusters' nozzles.
+pub(super) fn rate_panels(data: &Data) -> Vec<Panel> {
+    let names = ["RS (robot)", "MS (material)", "AS (assembly)"];
+    let sys = |which: &[usize], f: &dyn Fn(&SystemRow) -> f64| -> Vec<Series> {
+        which
             .iter()
-            .zip(&data.systems)
-            .zip(SYSTEM_COLORS)
-            .map(|((name, rows), color)| {
+            .map(|&i| {
                 (
-                    name.to_string(),
-                    color,
-                    rows.iter().map(|r| (r.t, f(r))).collect(),
+                    names[i].to_string(),
+                    SYSTEM_COLORS[i],
+                    data.systems[i].iter().map(|r| (r.t, f(r))).collect(),
                 )
             })
             .collect()
@@ -57,22 +61,22 @@ fn rate_panels(data: &Data) -> Vec<Panel> {
             })
             .collect()
     };
+    let panel = |y_desc, series| Panel {
+        y_desc,
+        series,
+        from_zero: false,
+    };
+    let (rs, tables) = (&[0][..], &[1, 2][..]);
     vec![
-        Panel {
-            y_desc: "vx (m/s)",
-            series: sys(|r| r.vx),
-            from_zero: false,
-        },
-        Panel {
-            y_desc: "vy (m/s)",
-            series: sys(|r| r.vy),
-            from_zero: false,
-        },
-        Panel {
-            y_desc: "\u{3c9} (deg/s)",
-            series: sys(|r| r.omega.to_degrees()),
-            from_zero: false,
-        },
+        panel("RS vx (m/s)", sys(rs, &|r| r.vx)),
+        panel("RS vy (m/s)", sys(rs, &|r| r.vy)),
+        panel("RS \u{3c9} (deg/s)", sys(rs, &|r| r.omega.to_degrees())),
+        panel("tables vx (mm/s)", sys(tables, &|r| 1e3 * r.vx)),
+        panel("tables vy (mm/s)", sys(tables, &|r| 1e3 * r.vy)),
+        panel(
+            "tables \u{3c9} (deg/s)",
+            sys(tables, &|r| r.omega.to_degrees()),
+        ),
         Panel {
             y_desc: "thruster 1 (N)",
             series: thruster(0),
@@ -86,56 +90,13 @@ fn rate_panels(data: &Data) -> Vec<Panel> {
     ]
 }
 
-/// The y range of a panel, padded.
-fn y_range(panel: &Panel) -> (f64, f64) {
-    let (mut lo, mut hi) = panel
-        .series
-        .iter()
-        .flat_map(|s| s.2.iter().map(|p| p.1))
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), v| {
-            (lo.min(v), hi.max(v))
-        });
-    if lo > hi {
-        (lo, hi) = (0.0, 0.0);
-    }
-    if panel.from_zero {
-        lo = lo.min(0.0);
-        hi = hi.max(0.0);
-    }
-    let span = hi - lo;
-    let pad = if span > 1e-12 {
-        0.08 * span
-    } else {
-        (hi.abs() * 0.1).max(if panel.from_zero { 1.0 } else { 1e-3 })
-    };
-    (lo - pad, hi + pad)
-}
-
-/// Impulsive events grouped by time: time and label, the `-`/`+` sides of an event
-/// (before/after the impulse) merged: `dock-`, `dock+` at one time give `dock`.
-fn impulsive_events(data: &Data) -> Vec<(f64, String)> {
-    let mut out: Vec<(f64, String)> = Vec::new();
-    for e in &data.events {
-        if e.event == "start" || e.event == "end" {
-            continue;
-        }
-        let name = e.event.trim_end_matches(['-', '+']);
-        let name = if name.is_empty() {
-            e.event.as_str()
-        } else {
-            name
-        };
-        match out.last_mut() {
-            Some((t, label)) if (*t - e.t).abs() < 1e-9 => {
-                if !label.split('/').any(|l| l == name) {
-                    label.push('/');
-                    label.push_str(name);
-                }
-            }
-            _ => out.push((e.t, name.to_string())),
-        }
-    }
-    out
+/// The y range of a panel: every value of its series inside, padded.
+pub(super) fn y_range(panel: &Panel) -> (f64, f64) {
+    padded_range(
+        panel.series.iter().flat_map(|s| s.2.iter().map(|p| p.1)),
+        panel.from_zero,
+        if panel.from_zero { 1.0 } else { 1e-3 },
+    )
 }
 
 pub(super) fn draw_rates<DB: DrawingBackend>(
@@ -160,67 +121,9 @@ where
     let chart_w = w - RATES_LEGEND_WIDTH;
     let buckets = chart_w as usize;
 
-    // The strip of primitives (top half) and impulsive events (bottom half).
     {
-        let (strip_chart, strip_legend) = strip.split_horizontally(chart_w);
-        let chart = ChartBuilder::on(&strip_chart)
-            .margin_left(10)
-            .margin_right(10)
-            .margin_top(4)
-            .margin_bottom(4)
-            .y_label_area_size(RATES_Y_LABELS)
-            .build_cartesian_2d(t0..t1, 0.0..1.0)?;
-        let plotting = chart.plotting_area();
-        for s in &spans {
-            plotting.draw(&Rectangle::new(
-                [(s.t0, 0.62), (s.t1, 0.98)],
-                primitive_color(&s.primitive).filled(),
-            ))?;
-            plotting.draw(&Rectangle::new(
-                [(s.t0, 0.62), (s.t1, 0.98)],
-                WHITE.stroke_width(1),
-            ))?;
-            let style = font_at(15.0, HPos::Center, VPos::Center);
-            let (tw, _) = strip_chart.estimate_text_size(&s.primitive, &style)?;
-            let px = chart.backend_coord(&(s.t1, 0.0)).0 - chart.backend_coord(&(s.t0, 0.0)).0;
-            if px > tw as i32 + 4 {
-                plotting.draw(&Text::new(
-                    s.primitive.clone(),
-                    ((s.t0 + s.t1) / 2.0, 0.8),
-                    style,
-                ))?;
-            }
-        }
-        // Event labels on two rows; a label that fits on neither is left out.
-        let style = font_at(13.0, HPos::Center, VPos::Center);
-        let mut free_from = [i32::MIN; 2];
-        for (t, label) in &events {
-            let (tw, _) = strip_chart.estimate_text_size(label, &style)?;
-            let x = chart.backend_coord(&(*t, 0.0)).0;
-            let (left, right) = (x - tw as i32 / 2, x + tw as i32 / 2);
-            let row = (0..2).find(|&r| left > free_from[r]);
-            plotting.draw(&PathElement::new(
-                vec![(*t, 0.5), (*t, 0.6)],
-                TEXT.stroke_width(1),
-            ))?;
-            if let Some(r) = row {
-                let y = if r == 0 { 0.36 } else { 0.13 };
-                plotting.draw(&Text::new(label.clone(), (*t, y), style.clone()))?;
-                free_from[r] = right + 6;
-            }
-        }
-        let (px, _) = chart.backend_coord(&(t0, 0.0));
-        let label = font_at(15.0, HPos::Right, VPos::Center);
-        let y_top = chart.backend_coord(&(t0, 0.8)).1;
-        let y_bot = chart.backend_coord(&(t0, 0.3)).1;
-        let (sx, sy) = strip_chart.get_base_pixel();
-        strip_chart.draw(&Text::new(
-            "primitives",
-            (px - sx - 8, y_top - sy),
-            label.clone(),
-        ))?;
-        strip_chart.draw(&Text::new("events", (px - sx - 8, y_bot - sy), label))?;
-        let _ = strip_legend;
+        let (strip_chart, _) = strip.split_horizontally(chart_w);
+        draw_strip(&strip_chart, (t0, t1), &spans, &events, RATES_Y_LABELS)?;
     }
 
     for (i, panel) in panels.iter().enumerate() {
@@ -242,12 +145,7 @@ where
             .x_label_area_size(if bottom { RATES_X_LABELS } else { 0 })
             .y_label_area_size(RATES_Y_LABELS)
             .build_cartesian_2d(t0..t1, lo..hi)?;
-        chart.draw_series(spans.iter().map(|s| {
-            Rectangle::new(
-                [(s.t0, lo), (s.t1, hi)],
-                primitive_color(&s.primitive).mix(0.28).filled(),
-            )
-        }))?;
+        shade_spans(&mut chart, &spans, (lo, hi))?;
         let mut mesh = chart.configure_mesh();
         mesh.y_desc(panel.y_desc)
             .label_style(font(15.0))
@@ -262,26 +160,7 @@ where
             mesh.x_label_formatter(&|_| String::new());
         }
         mesh.draw()?;
-        for s in &spans {
-            chart.draw_series(std::iter::once(PathElement::new(
-                vec![(s.t0, lo), (s.t0, hi)],
-                RGBColor(150, 150, 150).stroke_width(1),
-            )))?;
-        }
-        for (t, _) in &events {
-            chart.draw_series(DashedLineSeries::new(
-                vec![(*t, lo), (*t, hi)],
-                4,
-                4,
-                RGBColor(90, 90, 90).stroke_width(1),
-            ))?;
-        }
-        if lo < 0.0 && hi > 0.0 {
-            chart.draw_series(std::iter::once(PathElement::new(
-                vec![(t0, 0.0), (t1, 0.0)],
-                RGBColor(120, 120, 120).stroke_width(1),
-            )))?;
-        }
+        mark_steps_and_events(&mut chart, &spans, &events, (t0, t1), (lo, hi))?;
         for (_, color, points) in panel.series.iter().rev() {
             chart.draw_series(LineSeries::new(
                 decimate(points, buckets),

@@ -1,6 +1,7 @@
 //! The table plot (`table.svg`, `table.png`): the granite table seen from above, the
-//! outlines of the bodies at a few instants, the centre-of-mass paths, the workpieces
-//! where they end, and the legend.
+//! outlines of the bodies at the start, at each docking, pickup, release and join, and
+//! at the end (at evenly spaced instants when the folder has no events), the
+//! centre-of-mass paths, the workpieces where they end, and the legend.
 
 use anyhow::Result;
 use plotters::coord::cartesian::Cartesian2d;
@@ -53,7 +54,7 @@ const TABLE_X_LABELS: u32 = 50;
 const TABLE_Y_LABELS: u32 = 70;
 /// Estimated height of the title strip (the exact one is measured when drawing).
 const TITLE_HEIGHT: u32 = 44;
-/// How many instants the table plot shows.
+/// How many instants the table plot shows when the folder has no events.
 const INSTANTS: usize = 6;
 
 /// The size and data bounds of the table plot.
@@ -102,19 +103,128 @@ impl TableLayout {
     }
 }
 
-/// Indices of `INSTANTS` frames spread evenly in time, the first and the last included.
-fn instants(frames: &[Frame]) -> Vec<usize> {
-    let (t0, t1) = (frames[0].t, frames[frames.len() - 1].t);
-    let mut picked: Vec<usize> = (0..INSTANTS)
-        .map(|k| {
-            let t = t0 + (t1 - t0) * k as f64 / (INSTANTS - 1) as f64;
-            // The last frame at or before t (the last group of an impulsive time).
-            frames.partition_point(|f| f.t <= t).saturating_sub(1)
-        })
-        .collect();
-    *picked.last_mut().expect("INSTANTS > 0") = frames.len() - 1;
-    picked.dedup();
-    picked
+/// The instants the table plot draws the outlines at: a frame index and what happened
+/// there (empty for the first and last frames and the evenly spaced fallback).
+#[derive(Clone, Debug, PartialEq)]
+pub(super) struct Instant {
+    pub(super) frame: usize,
+    pub(super) label: String,
+}
+
+/// The events that change what is joined to what, by time: `(t, label)`.
+///
+/// In a run folder, the plant's `capture`, `pickup`, `release` and `join` rows of
+/// `plant_events.csv` (what happened to the bodies drawn); otherwise the `dock`,
+/// `pickup`, `release` and `join` rows of `events.csv` (a plan's, `-`/`+` sides
+/// merged). Events within 1 % of the run's length of each other share an instant.
+pub(super) fn outline_events(data: &Data) -> Vec<(f64, String)> {
+    let kind = |name: &str| -> Option<&'static str> {
+        match name.trim_end_matches(['-', '+']) {
+            "dock" | "capture" => Some("dock"),
+            "pickup" => Some("pickup"),
+            "release" => Some("release"),
+            "join" => Some("join"),
+            _ => None,
+        }
+    };
+    let mut found: Vec<(f64, &'static str)> = match &data.run {
+        Some(run) => run
+            .plant_events
+            .iter()
+            .filter_map(|e| kind(&e.event).map(|k| (e.t, k)))
+            .collect(),
+        None => data
+            .events
+            .iter()
+            .filter_map(|e| kind(&e.event).map(|k| (e.t, k)))
+            .collect(),
+    };
+    found.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (t0, t1) = data.time_range();
+    let near = 0.01 * (t1 - t0);
+    let mut out: Vec<(f64, String)> = Vec::new();
+    for (t, k) in found {
+        match out.last_mut() {
+            Some((t_last, label)) if t - *t_last <= near => {
+                if !label.split('/').any(|l| l == k) {
+                    label.push('/');
+                    label.push_str(k);
+                }
+            }
+            _ => out.push((t, k.to_string())),
+        }
+    }
+    out
+}
+
+/// The frame of `bodies.csv` for an event at `t`: the last frame at `t` when there is
+/// one (the last group of an impulsive time: after the impulse), otherwise the nearer of
+/// the frames around `t`.
+fn frame_at(frames: &[Frame], t: f64) -> usize {
+    let i = frames.partition_point(|f| f.t <= t);
+    if i > 0 && frames[i - 1].t == t {
+        return i - 1;
+    }
+    match (i.checked_sub(1), frames.get(i)) {
+        (Some(b), Some(a)) if a.t - t < t - frames[b].t => i,
+        (Some(b), _) => b,
+        (None, _) => 0,
+    }
+}
+
+/// The instants of the outlines: the first frame, one at each event of
+/// [`outline_events`], and the last frame; without events, `INSTANTS` frames spread
+/// evenly in time, the first and the last included.
+pub(super) fn instants(data: &Data) -> Vec<Instant> {
+    let frames = &data.frames;
+    let events = outline_events(data);
+    let mut picked: Vec<Instant> = if events.is_empty() {
+        let (t0, t1) = (frames[0].t, frames[frames.len() - 1].t);
+        (0..INSTANTS)
+            .map(|k| {
+                let t = t0 + (t1 - t0) * k as f64 / (INSTANTS - 1) as f64;
+                // The last frame at or before t (the last group of an impulsive time).
+                Instant {
+                    frame: frames.partition_point(|f| f.t <= t).saturating_sub(1),
+                    label: String::new(),
+                }
+            })
+            .collect()
+    } else {
+        let mut v = vec![Instant {
+            frame: 0,
+            label: "start".into(),
+        }];
+        v.extend(events.into_iter().map(|(t, label)| Instant {
+            frame: frame_at(frames, t),
+            label,
+        }));
+        v
+    };
+    let last = frames.len() - 1;
+    match picked.last_mut() {
+        Some(p) if p.frame == last => {}
+        _ => picked.push(Instant {
+            frame: last,
+            label: String::new(),
+        }),
+    }
+    // One instant per frame: the labels of instants that fall on one frame are joined.
+    let mut out: Vec<Instant> = Vec::with_capacity(picked.len());
+    for p in picked {
+        match out.last_mut() {
+            Some(q) if q.frame == p.frame => {
+                if q.label.is_empty() {
+                    q.label = p.label;
+                } else if !p.label.is_empty() && !q.label.split('/').any(|l| l == p.label) {
+                    q.label.push('/');
+                    q.label.push_str(&p.label);
+                }
+            }
+            _ => out.push(p),
+        }
+    }
+    out
 }
 
 pub(super) fn draw_table<DB: DrawingBackend>(
@@ -172,11 +282,12 @@ where
     }
 
     // Outlines at the chosen instants, older ones fainter; the last one lightly filled.
-    let picked = instants(&data.frames);
+    let picked = instants(data);
     let (t_first, t_last) = (data.frames[0].t, data.frames[data.frames.len() - 1].t);
     let base = data.body("base");
     let mut time_labels = Vec::new();
-    for (k, &fi) in picked.iter().enumerate() {
+    for (k, instant) in picked.iter().enumerate() {
+        let fi = instant.frame;
         let last = k + 1 == picked.len();
         let alpha = if picked.len() == 1 {
             1.0
@@ -228,8 +339,8 @@ where
             .collect();
         draw_path(&mut chart, &path, eps, color, false)?;
         // Dots where the outlines are drawn.
-        chart.draw_series(picked.iter().filter_map(|&fi| {
-            data.frames[fi].poses[b].map(|p| Circle::new((p.x, p.y), 3, color.filled()))
+        chart.draw_series(picked.iter().filter_map(|i| {
+            data.frames[i.frame].poses[b].map(|p| Circle::new((p.x, p.y), 3, color.filled()))
         }))?;
     }
     let rs: Vec<(f64, f64)> = data.systems[0].iter().map(|r| (r.x, r.y)).collect();
@@ -365,7 +476,7 @@ where
 fn draw_table_legend<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     data: &Data,
-    picked: &[usize],
+    picked: &[Instant],
     span: f64,
 ) -> Result<()>
 where
@@ -422,17 +533,19 @@ where
     area.draw(&Text::new("Outlines at", (x, y), head.clone()))?;
     y += row;
     let n = picked.len();
-    for (k, &fi) in picked.iter().enumerate() {
+    for (k, instant) in picked.iter().enumerate() {
         let alpha = if n == 1 {
             1.0
         } else {
             0.22 + 0.78 * k as f64 / (n - 1) as f64
         };
-        let t = data.frames[fi].t;
+        let t = data.frames[instant.frame].t;
         swatch(y, ROBOT_COLOR.mix(alpha), false)?;
         let mut label = format!("t = {}", time_label(t, span));
         if k + 1 == n {
             label.push_str(" (end)");
+        } else if !instant.label.is_empty() {
+            label.push_str(&format!(" {}", instant.label));
         }
         area.draw(&Text::new(label, (x + 40, y), item.clone()))?;
         y += row;
