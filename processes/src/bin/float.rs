@@ -42,9 +42,10 @@ enum Cmd {
         #[arg(long)]
         plot: bool,
     },
-    /// Draw the plots of an output folder (SVG and PNG).
+    /// Draw the plots of an output folder (SVG and PNG); of a run.mcap, after exporting
+    /// it (as `float export` does) into RUN-csv beside it.
     Plot {
-        /// Folder written by `float plan` or `float up`.
+        /// Folder written by `float plan` or `float up`, or a run's MCAP file (`.mcap`).
         dir: PathBuf,
     },
     /// Write a run's CSV files from its run.mcap (the MCAP is the source of truth); a
@@ -154,7 +155,8 @@ fn folder_failure(e: FolderError) -> Failure {
 }
 
 /// `float export`: the CSV folder of a run.mcap, with what it holds and any damage.
-fn cmd_export(mcap: &std::path::Path, out: Option<&std::path::Path>) -> Result<(), Failure> {
+/// Returns the folder written.
+fn cmd_export(mcap: &std::path::Path, out: Option<&std::path::Path>) -> Result<PathBuf, Failure> {
     use float_processes::tools::export;
     let out = out.map_or_else(|| export::default_out(mcap), std::path::Path::to_path_buf);
     let e = export::export(mcap, &out).map_err(|e| {
@@ -177,6 +179,36 @@ fn cmd_export(mcap: &std::path::Path, out: Option<&std::path::Path>) -> Result<(
              before it was exported",
             mcap.display()
         );
+    }
+    Ok(e.dir)
+}
+
+/// `float plot`: the plots of an output folder, or of a run.mcap exported first into
+/// `RUN-csv` beside it (the folder rules of `float export`: an earlier run record there
+/// is replaced, anything else refused with exit 2). A path that is neither a folder nor
+/// a `.mcap` file is bad input (exit 2).
+fn cmd_plot(path: &Path) -> Result<(), Failure> {
+    let is_mcap = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("mcap"));
+    let dir = if path.is_file() && is_mcap {
+        cmd_export(path, None)?
+    } else if path.is_dir() {
+        path.to_path_buf()
+    } else if path.exists() {
+        return Err(bad_input(format!(
+            "{}: not a folder nor a run's .mcap file",
+            path.display()
+        )));
+    } else {
+        return Err(bad_input(format!(
+            "{}: no such folder or file",
+            path.display()
+        )));
+    };
+    let files = float_processes::tools::plot::plot(&dir).map_err(|e| runtime(format!("{e:#}")))?;
+    for f in files {
+        say!("wrote {}", f.display());
     }
     Ok(())
 }
@@ -235,14 +267,8 @@ fn main() -> ExitCode {
             synthesize,
             out,
         } => cmd_calibrate(&rig, points.as_deref(), synthesize, out.as_deref()),
-        Cmd::Export { mcap, out } => cmd_export(&mcap, out.as_deref()),
-        Cmd::Plot { dir } => float_processes::tools::plot::plot(&dir)
-            .map(|files| {
-                for f in files {
-                    say!("wrote {}", f.display());
-                }
-            })
-            .map_err(|e| runtime(format!("{e:#}"))),
+        Cmd::Export { mcap, out } => cmd_export(&mcap, out.as_deref()).map(|_| ()),
+        Cmd::Plot { dir } => cmd_plot(&dir),
     };
     match r {
         Ok(()) => ExitCode::SUCCESS,
