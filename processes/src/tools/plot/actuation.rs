@@ -12,9 +12,7 @@ use plotters::style::text_anchor::{HPos, VPos};
 
 use super::closed::{captures, hold_intervals, tick_period, valve_on_times, LANES};
 use super::data::{Data, Run};
-use super::style::{
-    decimate, font, font_at, tick, time_label, AS_COLOR, GRID, MS_COLOR, NOZZLE_COLORS, TEXT,
-};
+use super::style::{decimate, font, font_at, tick, AS_COLOR, GRID, MS_COLOR, NOZZLE_COLORS, TEXT};
 use super::timeline::{
     draw_strip, impulsive_events, mark_steps_and_events, padded_range, shade_spans, TimeChart,
 };
@@ -125,13 +123,13 @@ where
                 (px - bx - 8, py - by),
                 font_at(14.0, HPos::Right, VPos::Center),
             ))?;
-            let total: f64 = lane.iter().map(|(a, b)| b - a).sum();
+            let total = lane.iter().map(|(a, b)| b - a).fold(0.0, |s, d| s + d);
             legend.draw(&Rectangle::new(
                 [(6, py - by - 7), (36, py - by + 7)],
                 LANE_COLORS[i].filled(),
             ))?;
             legend.draw(&Text::new(
-                format!("{} \u{d7}, {}", lane.len(), time_label(total, t1 - t0)),
+                format!("{} \u{d7}, {:.2} s in all", lane.len(), total),
                 (44, py - by),
                 item.clone(),
             ))?;
@@ -146,15 +144,14 @@ where
         let (chart_area, legend) = area.split_horizontally(chart_w);
         let values = on
             .iter()
-            .flat_map(|r| r.1[4 * k..4 * k + 4].iter().map(|v| 1e3 * v))
-            .chain(period.map(|p| 1e3 * p));
+            .flat_map(|r| r.1[4 * k..4 * k + 4].iter().map(|v| 1e3 * v));
         let (lo, hi) = padded_range(values, true, 1.0);
         let mut chart = builder(&chart_area, lo, hi, false)?;
         shade_spans(&mut chart, &spans, (lo, hi))?;
         let desc = format!("thruster {} valves (ms/tick)", k + 1);
         mesh(&mut chart, &desc, false)?;
         mark_steps_and_events(&mut chart, &spans, &events, (t0, t1), (lo, hi))?;
-        if let Some(p) = period {
+        if let Some(p) = period.filter(|p| 1e3 * p <= hi) {
             chart.draw_series(DashedLineSeries::new(
                 vec![(t0, 1e3 * p), (t1, 1e3 * p)],
                 8,
@@ -173,26 +170,34 @@ where
         let mut y = 22;
         for j in 0..4 {
             let n = 4 * k + j;
-            let open: f64 = on.iter().map(|r| r.1[n]).sum();
+            let open = on.iter().map(|r| r.1[n]).fold(0.0, |s, v| s + v);
             legend.draw(&PathElement::new(
                 vec![(6, y), (36, y)],
                 NOZZLE_COLORS[j].stroke_width(3),
             ))?;
             legend.draw(&Text::new(
-                format!("n{} ({}) {:.2} s", n + 1, nozzle_names[j], open),
+                format!("n{} ({}): {:.2} s open", n + 1, nozzle_names[j], open),
                 (44, y),
                 item.clone(),
             ))?;
             y += 24;
         }
-        if period.is_some() {
-            legend.draw(&DashedPathElement::new(
-                vec![(6, y), (36, y)],
-                8,
-                5,
-                TEXT.stroke_width(1),
-            ))?;
-            legend.draw(&Text::new("the whole tick", (44, y), item.clone()))?;
+        match period {
+            Some(p) if 1e3 * p <= hi => {
+                legend.draw(&DashedPathElement::new(
+                    vec![(6, y), (36, y)],
+                    8,
+                    5,
+                    TEXT.stroke_width(1),
+                ))?;
+                let text = format!("the whole tick ({:.1} ms)", 1e3 * p);
+                legend.draw(&Text::new(text, (44, y), item.clone()))?;
+            }
+            Some(p) => {
+                let text = format!("a tick is {:.1} ms", 1e3 * p);
+                legend.draw(&Text::new(text, (6, y), item.clone()))?;
+            }
+            None => {}
         }
     }
 
@@ -241,6 +246,15 @@ where
             free_from = x + tw as i32 / 2 + 6;
             let (bx, by) = chart_area.get_base_pixel();
             let y = y - by - 8 - row * 2 * (th as i32 + 2);
+            let (sw, _) = chart_area.estimate_text_size(&size, &label)?;
+            let half = tw.max(sw) as i32 / 2 + 3;
+            chart_area.draw(&Rectangle::new(
+                [
+                    (x - bx - half, y - 2 * th as i32 - 4),
+                    (x - bx + half, y + 1),
+                ],
+                WHITE.mix(0.8).filled(),
+            ))?;
             chart_area.draw(&Text::new(size, (x - bx, y), label.clone()))?;
             chart_area.draw(&Text::new(what, (x - bx, y - th as i32 - 2), label.clone()))?;
         }

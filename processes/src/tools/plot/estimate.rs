@@ -85,23 +85,24 @@ where
         let (strip, mut rest) = rest.split_vertically(STRIP_HEIGHT);
         draw_strip(&strip, (t0, t1), &spans, &events, Y_LABELS)?;
 
-        for q in 0..QUANTITIES {
+        for (q, &(desc, unit)) in QUANTITY_AXES.iter().enumerate() {
             let bottom = q + 1 == QUANTITIES;
             let this_h = if bottom { panel_h + X_LABELS } else { panel_h };
             let (panel, below) = rest.split_vertically(this_h);
             rest = below;
             let runs = estimate_error(data, run, s, q);
-            let (desc, unit) = QUANTITY_AXES[q];
-            let values = runs.iter().flatten().flat_map(|p| {
-                let b = p.three_sigma.unwrap_or(0.0);
-                [
-                    unit * (p.error - b),
-                    unit * (p.error + b),
-                    unit * b,
-                    -unit * b,
-                ]
-            });
-            let (lo, hi) = padded_range(values, false, 1e-6);
+            // The errors from their 0.1th to their 99.9th percentile, and the band up to
+            // its 99th: the few samples of the filter's first ticks (its wide prior) do
+            // not squash the rest; the samples off the scale are counted in the panel.
+            let (e_lo, e_hi) = error_extent(&runs);
+            let band = band_extent(&runs);
+            let values = [unit * e_lo, unit * e_hi, unit * band, -unit * band];
+            let (lo, hi) = padded_range(values, false, 1e-3);
+            let off_scale = runs
+                .iter()
+                .flatten()
+                .filter(|p| !(lo..=hi).contains(&(unit * p.error)))
+                .count();
             let mut chart = ChartBuilder::on(&panel)
                 .margin_left(6)
                 .margin_right(14)
@@ -138,11 +139,18 @@ where
                     color.stroke_width(1),
                 ))?;
             }
-            let note = match (within_band(&runs), runs.is_empty()) {
+            let mut note = match (within_band(&runs), runs.is_empty()) {
                 (_, true) => Some("no valid estimate".to_string()),
                 (Some(f), false) => Some(format!("within \u{b1}3\u{3c3}: {:.1} %", 100.0 * f)),
                 (None, false) => None,
             };
+            if off_scale > 0 {
+                let more = format!("{off_scale} off scale");
+                note = Some(match note {
+                    Some(n) => format!("{n}, {more}"),
+                    None => more,
+                });
+            }
             if let Some(note) = note {
                 let style = font_at(13.0, HPos::Right, VPos::Top).color(&TEXT);
                 let (px, py) = chart.backend_coord(&(t1, hi));
@@ -159,6 +167,31 @@ where
     }
     root.present()?;
     Ok(())
+}
+
+/// The 0.1th and 99.9th percentiles of the errors (0 without points).
+fn error_extent(runs: &[Vec<ErrorPoint>]) -> (f64, f64) {
+    let mut e: Vec<f64> = runs.iter().flatten().map(|p| p.error).collect();
+    if e.is_empty() {
+        return (0.0, 0.0);
+    }
+    e.sort_by(f64::total_cmp);
+    let at = |q: f64| e[((e.len() - 1) as f64 * q).round() as usize];
+    (at(0.001), at(0.999))
+}
+
+/// The 99th percentile of the band's half-width (0 without a band).
+fn band_extent(runs: &[Vec<ErrorPoint>]) -> f64 {
+    let mut b: Vec<f64> = runs
+        .iter()
+        .flatten()
+        .filter_map(|p| p.three_sigma)
+        .collect();
+    if b.is_empty() {
+        return 0.0;
+    }
+    b.sort_by(f64::total_cmp);
+    b[((b.len() - 1) as f64 * 0.99) as usize]
 }
 
 /// The ±3σ band of a run of points, filled.

@@ -161,10 +161,13 @@ where
         }
         mesh.draw()?;
         mark_steps_and_events(&mut chart, &spans, &events, (t0, t1), (lo, hi))?;
+        // The thrusts are drawn one pixel wide: a run's jump from tick to tick, and a
+        // wider line's mitred joins at those reversals spike far out of the panel.
+        let width = if panel.from_zero { 1 } else { 2 };
         for (_, color, points) in panel.series.iter().rev() {
             chart.draw_series(LineSeries::new(
                 decimate(points, buckets),
-                color.stroke_width(2),
+                color.stroke_width(width),
             ))?;
         }
 

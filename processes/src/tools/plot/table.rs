@@ -541,7 +541,12 @@ where
         };
         let t = data.frames[instant.frame].t;
         swatch(y, ROBOT_COLOR.mix(alpha), false)?;
-        let mut label = format!("t = {}", time_label(t, span));
+        // Events a second apart need the tenth.
+        let mut label = if instant.label.is_empty() {
+            format!("t = {}", time_label(t, span))
+        } else {
+            format!("t = {t:.1} s")
+        };
         if k + 1 == n {
             label.push_str(" (end)");
         } else if !instant.label.is_empty() {

@@ -229,7 +229,11 @@ fn a_run_folder_gets_the_closed_loop_plots_and_its_scenario_in_the_titles() {
         "no scenario in the title"
     );
     // The outlines' legend names the instants at the plant's events.
-    for label in ["t = 18 s dock", "t = 20 s pickup", "t = 36 s dock/release"] {
+    for label in [
+        "t = 18.0 s dock",
+        "t = 20.0 s pickup",
+        "t = 36.0 s dock/release",
+    ] {
         assert!(table.contains(label), "{label} not in table.svg");
     }
     let actuation = std::fs::read_to_string(dir.0.join("actuation.svg")).unwrap();
@@ -454,4 +458,15 @@ fn malformed_row_is_an_error_naming_the_file_and_line() {
     .unwrap();
     let err = format!("{:#}", plot(&dir.0).unwrap_err());
     assert!(err.contains("nozzles.csv: line 2"), "{err}");
+}
+
+#[test]
+fn supervisor_lines_get_short_labels() {
+    use timeline::event_label;
+    assert_eq!(event_label("hold: estimate stale or invalid"), "hold");
+    assert_eq!(event_label("resume after 0.17 s"), "resume");
+    assert_eq!(event_label("dock with MS"), "dock with MS");
+    assert_eq!(event_label("let go of W2 to join"), "let go of W2");
+    assert_eq!(event_label("dock+"), "dock");
+    assert_eq!(event_label("pickup-"), "pickup");
 }

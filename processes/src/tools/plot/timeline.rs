@@ -18,34 +18,58 @@ pub(super) type TimeChart<'a, DB> =
 
 /// The events of `events.csv` that are not a step's start or end, grouped by time: time
 /// and label. The `-`/`+` sides of an event (before/after the impulse) are merged
-/// (`dock-`, `dock+` at one time give `dock`), and a supervisor's line is named by its
-/// first word (`hold: estimate stale or invalid` gives `hold`, `resume after 2.00 s`
-/// gives `resume`).
+/// (`dock-`, `dock+` at one time give `dock`), and a supervisor's line is shortened to
+/// a label: `hold: estimate stale or invalid` gives `hold`, `resume after 2.00 s` gives
+/// `resume`, a longer line keeps its first words up to `LABEL_CHARS` characters
+/// (`let go of W2 to join` gives `let go of W2`).
 pub(super) fn impulsive_events(data: &Data) -> Vec<(f64, String)> {
     let mut out: Vec<(f64, String)> = Vec::new();
     for e in &data.events {
         if e.event == "start" || e.event == "end" {
             continue;
         }
-        let word = e
-            .event
-            .split([':', ' '])
-            .next()
-            .filter(|w| !w.is_empty())
-            .unwrap_or(&e.event);
-        let name = word.trim_end_matches(['-', '+']);
-        let name = if name.is_empty() { word } else { name };
+        let name = event_label(&e.event);
         match out.last_mut() {
             Some((t, label)) if (*t - e.t).abs() < 1e-9 => {
                 if !label.split('/').any(|l| l == name) {
                     label.push('/');
-                    label.push_str(name);
+                    label.push_str(&name);
                 }
             }
-            _ => out.push((e.t, name.to_string())),
+            _ => out.push((e.t, name)),
         }
     }
     out
+}
+
+/// The longest event label kept whole (characters).
+const LABEL_CHARS: usize = 14;
+
+/// The label of an event line of `events.csv` (see [`impulsive_events`]).
+pub(super) fn event_label(event: &str) -> String {
+    let head = event.split(':').next().unwrap_or(event).trim();
+    let head = if head.starts_with("resume") {
+        "resume"
+    } else {
+        head
+    };
+    let mut label = String::new();
+    for word in head.split_whitespace() {
+        let word = word.trim_end_matches(['-', '+']);
+        let word = if word.is_empty() { "?" } else { word };
+        if !label.is_empty() && label.len() + 1 + word.len() > LABEL_CHARS {
+            break;
+        }
+        if !label.is_empty() {
+            label.push(' ');
+        }
+        label.push_str(word);
+    }
+    if label.is_empty() {
+        event.to_string()
+    } else {
+        label
+    }
 }
 
 /// Draws the strip of the primitives (top half, labelled where they fit) and of the
@@ -90,20 +114,30 @@ where
             ))?;
         }
     }
+    // Labels stay within the chart: one at either end is moved inwards.
     let style = font_at(13.0, HPos::Center, VPos::Center);
+    let (x_min, _) = chart.backend_coord(&(t0, 0.0));
+    let (x_max, _) = chart.backend_coord(&(t1, 0.0));
+    let (sx, sy) = strip.get_base_pixel();
     let mut free_from = [i32::MIN; 2];
     for (t, label) in events {
         let (tw, _) = strip.estimate_text_size(label, &style)?;
-        let x = chart.backend_coord(&(*t, 0.0)).0;
-        let (left, right) = (x - tw as i32 / 2, x + tw as i32 / 2);
+        let half = tw as i32 / 2;
+        let x = chart
+            .backend_coord(&(*t, 0.0))
+            .0
+            .clamp(x_min + half, (x_max - half).max(x_min + half));
+        let (left, right) = (x - half, x + half);
         let row = (0..2).find(|&r| left > free_from[r]);
         plotting.draw(&PathElement::new(
             vec![(*t, 0.5), (*t, 0.6)],
             TEXT.stroke_width(1),
         ))?;
         if let Some(r) = row {
-            let y = if r == 0 { 0.36 } else { 0.13 };
-            plotting.draw(&Text::new(label.clone(), (*t, y), style.clone()))?;
+            let y = chart
+                .backend_coord(&(t0, if r == 0 { 0.36 } else { 0.13 }))
+                .1;
+            strip.draw(&Text::new(label.clone(), (x - sx, y - sy), style.clone()))?;
             free_from[r] = right + 6;
         }
     }
@@ -111,7 +145,6 @@ where
     let label = font_at(15.0, HPos::Right, VPos::Center);
     let y_top = chart.backend_coord(&(t0, 0.8)).1;
     let y_bot = chart.backend_coord(&(t0, 0.3)).1;
-    let (sx, sy) = strip.get_base_pixel();
     strip.draw(&Text::new(
         "primitives",
         (px - sx - 8, y_top - sy),
