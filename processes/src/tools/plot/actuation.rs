@@ -34,6 +34,7 @@ const LANE_COLORS: [RGBColor; 4] = [
     RGBColor(130, 80, 170),
 ];
 
+/// Draws the actuation plot of `run` (a run folder's `data`) on `root`, titled `title`.
 pub(super) fn draw_actuation<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     data: &Data,

@@ -44,6 +44,7 @@ fn band_color(c: RGBColor) -> RGBAColor {
     c.mix(0.18)
 }
 
+/// Draws the estimate plot of `run` (a run folder's `data`) on `root`, titled `title`.
 pub(super) fn draw_estimate<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     data: &Data,

@@ -99,6 +99,7 @@ pub(super) fn y_range(panel: &Panel) -> (f64, f64) {
     )
 }
 
+/// Draws the rates plot of `data` on `root`, titled `title`.
 pub(super) fn draw_rates<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     data: &Data,

@@ -227,6 +227,7 @@ pub(super) fn instants(data: &Data) -> Vec<Instant> {
     out
 }
 
+/// Draws the table plot of `data` on `root` in `layout`, titled `title`.
 pub(super) fn draw_table<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     data: &Data,
