@@ -162,14 +162,13 @@ where
         }
         mesh.draw()?;
         mark_steps_and_events(&mut chart, &spans, &events, (t0, t1), (lo, hi))?;
-        // The thrusts are drawn one pixel wide: a run's jump from tick to tick, and a
-        // wider line's mitred joins at those reversals spike far out of the panel.
-        let width = if panel.from_zero { 1 } else { 2 };
         for (_, color, points) in panel.series.iter().rev() {
-            chart.draw_series(LineSeries::new(
-                decimate(points, buckets),
-                color.stroke_width(width),
-            ))?;
+            let points = decimate(points, buckets);
+            // A jagged series (a run's thrusts, jumping from tick to tick) is drawn one
+            // pixel wide: a wider line's mitred joins at its reversals spike far out of
+            // the panel.
+            let width = if jagged(&points) { 1 } else { 2 };
+            chart.draw_series(LineSeries::new(points, color.stroke_width(width)))?;
         }
 
         // The legend, beside the panel.
@@ -186,4 +185,14 @@ where
     }
     root.present()?;
     Ok(())
+}
+
+/// Whether more than one point in twenty of `points` turns the series back (a local
+/// extremum): a series that a wide line cannot draw cleanly.
+pub(super) fn jagged(points: &[(f64, f64)]) -> bool {
+    let reversals = points
+        .windows(3)
+        .filter(|w| (w[1].1 - w[0].1) * (w[2].1 - w[1].1) < 0.0)
+        .count();
+    reversals * 20 > points.len()
 }

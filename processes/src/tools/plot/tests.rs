@@ -383,6 +383,11 @@ fn rate_axes_keep_the_tables_apart_and_fit_any_thrust() {
     assert!(panels[3].y_desc.contains("mm/s"));
     // MS's vx of -2.5 mm/s.
     assert!((panels[3].series[0].2[0].1 + 2.5).abs() < 1e-9);
+    // A run's thrusts, jumping up and down from tick to tick, are jagged (drawn thin);
+    // a plan's ramps are not.
+    let run_like: Vec<(f64, f64)> = (0..100).map(|k| (k as f64, (k % 2) as f64)).collect();
+    let ramp: Vec<(f64, f64)> = (0..100).map(|k| (k as f64, (k % 50) as f64)).collect();
+    assert!(rates::jagged(&run_like) && !rates::jagged(&ramp));
     for p in &panels[6..] {
         let (lo, hi) = rates::y_range(p);
         let max = p
