@@ -1,7 +1,7 @@
 //! The recorder end to end: `float up` of the L assembly, its run folder read back by
 //! tools that know nothing of this project (Python's `mcap` reader from PyPI and the
 //! standard `csv` and `json` modules, `tests/py/check_run.py`) and by the `csv` crate
-//! through the record schemas; `float plot` on the run folder.
+//! through the record schemas; `float plot` on the run folder and on its run.mcap.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -213,6 +213,36 @@ fn every_csv_reads_back_with_pythons_csv_and_the_csv_crate() {
     assert_eq!(captures, 3, "two pickup dockings and one release docking");
 }
 
+/// The plots `float plot` writes in a run folder.
+const RUN_PLOTS: [&str; 8] = [
+    "table.svg",
+    "table.png",
+    "rates.svg",
+    "rates.png",
+    "estimate.svg",
+    "estimate.png",
+    "actuation.svg",
+    "actuation.png",
+];
+
+/// Asserts that every plot of a run is in `dir`: a whole SVG document or a PNG file, of
+/// a real size.
+fn assert_run_plots(dir: &Path) {
+    for f in RUN_PLOTS {
+        let bytes = std::fs::read(dir.join(f)).unwrap_or_default();
+        assert!(bytes.len() > 10_000, "{f}: {} bytes", bytes.len());
+        if f.ends_with(".svg") {
+            let text = String::from_utf8_lossy(&bytes);
+            assert!(
+                text.starts_with("<svg") && text.trim_end().ends_with("</svg>"),
+                "{f}: not a whole SVG document"
+            );
+        } else {
+            assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{f}: not a PNG file");
+        }
+    }
+}
+
 #[test]
 fn float_plot_draws_a_run_folder() {
     let (rig, dir) = l_run();
@@ -222,7 +252,10 @@ fn float_plot_draws_a_run_folder() {
     std::fs::create_dir_all(&copy).unwrap();
     for e in std::fs::read_dir(dir).unwrap() {
         let e = e.unwrap();
-        if e.path().extension().is_some_and(|x| x == "csv") || e.file_name() == ".float-record" {
+        if e.path().extension().is_some_and(|x| x == "csv")
+            || e.file_name() == ".float-record"
+            || e.file_name() == "summary.toml"
+        {
             std::fs::copy(e.path(), copy.join(e.file_name())).unwrap();
         }
     }
@@ -232,12 +265,102 @@ fn float_plot_draws_a_run_folder() {
         "float plot: {}",
         String::from_utf8_lossy(&out.stderr)
     );
-    for f in ["table.svg", "table.png", "rates.svg", "rates.png"] {
-        let len = std::fs::metadata(copy.join(f))
-            .map(|m| m.len())
-            .unwrap_or(0);
-        assert!(len > 10_000, "{f}: {len} bytes");
+    assert_run_plots(&copy);
+    let svg = |f: &str| std::fs::read_to_string(copy.join(f)).unwrap();
+    let (table, actuation, estimate) =
+        (svg("table.svg"), svg("actuation.svg"), svg("estimate.svg"));
+    // The scenario of summary.toml in the titles.
+    assert!(
+        table.contains("l_assembly (plot): granite table"),
+        "table title"
+    );
+    // The table's outlines are drawn at the plant's events: each capture (a docking)
+    // has its instant in the legend, at the tick nearest to it.
+    let mut captures = Vec::new();
+    PLANT_EVENTS
+        .for_each(&copy, |r, _| {
+            if r.event == "capture" {
+                captures.push((r.t, r.table.unwrap(), r.part.unwrap(), r.offset_m.unwrap()));
+            }
+            Ok(())
+        })
+        .unwrap();
+    assert_eq!(captures.len(), 3);
+    for (t, table_name, part, offset) in &captures {
+        let at = |t: f64| format!("t = {t:.1} s dock");
+        assert!(
+            [t - 0.01, *t, t + 0.01]
+                .iter()
+                .any(|&t| table.contains(&at(t))),
+            "no outline at the capture at {t} s"
+        );
+        // Each capture's centering offset is written at its stem.
+        assert!(
+            actuation.contains(&format!("{table_name} {part} (")),
+            "capture {part}"
+        );
+        assert!(
+            actuation.contains(&format!("{:.2} mm", 1e3 * offset)),
+            "capture offset {offset} m"
+        );
     }
+    // The estimate's panels say how much of the error is inside the 3-sigma band: most
+    // of it, for every position and angle of every system.
+    let shares: Vec<f64> = estimate
+        .match_indices("within \u{b1}3\u{3c3}: ")
+        .map(|(i, m)| {
+            let rest = &estimate[i + m.len()..];
+            rest[..rest.find(' ').unwrap()].parse().unwrap()
+        })
+        .collect();
+    assert_eq!(shares.len(), 9, "x, y, theta of RS, MS, AS");
+    assert!(shares.iter().all(|&s| s > 90.0), "{shares:?}");
+}
+
+#[test]
+fn float_plot_of_a_torn_run_mcap_exports_it_beside_and_plots_what_was_recorded() {
+    let (rig, dir) = l_run();
+    let full = std::fs::read(dir.join("run.mcap")).unwrap();
+    let torn = rig.dir.join("plot-torn.mcap");
+    std::fs::write(&torn, &full[..full.len() * 7 / 10 + 29]).unwrap();
+    let out_dir = rig.dir.join("plot-torn-csv");
+    let _ = std::fs::remove_dir_all(&out_dir);
+    let o = float(&["plot", torn.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    assert!(err.contains("damaged from about byte"), "{err}");
+    assert_run_plots(&out_dir);
+    // Plotted again: the earlier export (a run record) is replaced.
+    let o = float(&["plot", torn.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // A folder of the user's where the export would go is refused (exit 2), untouched.
+    let mine = rig.dir.join("mine.mcap");
+    std::fs::copy(&torn, &mine).unwrap();
+    let theirs = rig.dir.join("mine-csv");
+    std::fs::create_dir_all(&theirs).unwrap();
+    std::fs::write(theirs.join("notes.txt"), "mine").unwrap();
+    let o = float(&["plot", mine.to_str().unwrap()]);
+    assert_eq!(
+        o.status.code(),
+        Some(2),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not replacing it"));
+    let names: Vec<_> = std::fs::read_dir(&theirs)
+        .unwrap()
+        .map(|e| e.unwrap().file_name())
+        .collect();
+    assert_eq!(names, ["notes.txt"]);
+    // Not an MCAP file, and a file that is neither a folder nor .mcap: exit 2.
+    let bad = rig.dir.join("plot-notes.mcap");
+    std::fs::write(&bad, "not a recording\n").unwrap();
+    let o = float(&["plot", bad.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("not an MCAP file"));
+    assert!(!rig.dir.join("plot-notes-csv").exists());
+    let o = float(&["plot", dir.join("summary.toml").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
 }
 
 #[test]
