@@ -21,13 +21,23 @@ pub(super) struct ErrorPoint {
 }
 
 /// The error of quantity `q` (0..6) of system `s` (0 RS, 1 MS, 2 AS), in SI units, cut
-/// into runs of consecutive valid estimates (an invalid or non-finite estimate, or one
-/// outside the truth's time span, ends a run). Angles are wrapped to (-pi, pi].
+/// into runs of consecutive valid estimates (an invalid or non-finite estimate, one
+/// outside the truth's time span, or estimates missing for more than 2.5 times their
+/// usual spacing end a run). Angles are wrapped to (-pi, pi].
 pub(super) fn estimate_error(data: &Data, run: &Run, s: usize, q: usize) -> Vec<Vec<ErrorPoint>> {
     let truth = &data.systems[s];
+    // Estimates that did not come (a stalled estimator) are a gap too.
+    let mut spacing: Vec<f64> = run.estimates.windows(2).map(|w| w[1].t - w[0].t).collect();
+    spacing.sort_by(f64::total_cmp);
+    let max_step = spacing
+        .get(spacing.len() / 2)
+        .map_or(f64::INFINITY, |d| 2.5 * d);
     let mut runs: Vec<Vec<ErrorPoint>> = Vec::new();
     let mut current: Vec<ErrorPoint> = Vec::new();
     for e in &run.estimates {
+        if current.last().is_some_and(|p| e.t - p.t > max_step) {
+            runs.push(std::mem::take(&mut current));
+        }
         match error_point(e, truth, s, q) {
             Some(p) => current.push(p),
             None if !current.is_empty() => runs.push(std::mem::take(&mut current)),

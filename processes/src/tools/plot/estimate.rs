@@ -60,7 +60,7 @@ where
     key.draw(&Text::new(
         "line: estimate \u{2212} truth (systems.csv);  band: \u{b1}3\u{3c3} of the filter \
          (from the standard deviations rs_sx.. of estimates.csv: x, y, \u{3b8} only, none \
-         is recorded for the rates);  gaps: no valid estimate",
+         is recorded for the rates);  gaps: no valid estimate, or none came",
         (20, 12),
         font_at(15.0, HPos::Left, VPos::Center),
     ))?;

@@ -302,6 +302,20 @@ fn the_estimate_error_and_its_band_come_from_the_estimates_and_the_truth() {
             assert!((p.three_sigma.unwrap() - 0.003).abs() < 1e-12, "{p:?}");
         }
     }
+    // Estimates missing over 12..13 s (a stalled estimator) cut the runs too.
+    let stalled = data::Run {
+        estimates: run
+            .estimates
+            .iter()
+            .filter(|e| !(12.0..13.0).contains(&e.t))
+            .copied()
+            .collect(),
+        actuation: run.actuation.clone(),
+        plant_events: run.plant_events.clone(),
+    };
+    let x = closed::estimate_error(&data, &stalled, 1, 0);
+    assert_eq!(x.len(), 2);
+    assert!(x[0].last().unwrap().t < 12.0 && x[1][0].t >= 13.0);
     // y: 3 * 0.002; theta: wrapped across 2 pi, 3 * 0.0005; the rates have no band.
     let y = closed::estimate_error(&data, run, 1, 1);
     assert!(y
