@@ -1,6 +1,7 @@
 //! `float bench` end to end: the real process set in realtime with its timing records,
 //! the baselines, the stall detector and the lockstep run, in an iceoryx2 domain of its
-//! own. Only that it completes and writes its files is checked: no timing is asserted.
+//! own. That it completes and writes its files is checked, and the processes' write calls
+//! per tick (a count); no timing is asserted.
 
 use std::path::Path;
 
@@ -72,6 +73,23 @@ fn float_bench_completes_and_writes_its_files() {
         .unwrap();
     assert!(bench["cycles"].as_integer().unwrap() > 0);
     assert!(bench["lockstep_real_time_factor"].as_float().unwrap() > 0.0);
+    // Every process's kernel counters per tick were taken; the control path writes
+    // nothing on the tick (its records go to the recorder over iceoryx2), the recorder
+    // does (a count, not a timing: the same on any machine).
+    let per_tick = bench["per_tick"]
+        .as_table()
+        .expect("per_tick in bench.toml");
+    let writes = |p: &str| {
+        per_tick
+            .get(p)
+            .and_then(|t| t["write_calls"].as_float())
+            .unwrap_or_else(|| panic!("no per_tick.{p}: {per_tick:?}"))
+    };
+    for p in ["plant", "psd", "estimator", "supervisor", "actuator"] {
+        assert!(writes(p) < 0.05, "{p} writes {} times a tick", writes(p));
+    }
+    assert!(writes("recorder") > 0.05, "the recorder writes the records");
+    assert!(stdout.contains("per tick, from /proc"));
     let samples = std::fs::read_to_string(out_dir.join("samples.csv")).unwrap();
     for s in [
         "e2e",

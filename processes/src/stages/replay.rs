@@ -8,6 +8,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use float_shared::boundary::{self, Record};
+use float_shared::records::summary::ReplaySummaryFile;
 use float_shared::records::{ReplayRow, TableError, TableWriter, REPLAY};
 use float_shared::rig::{Boundary, RigConfig};
 use float_shared::wire::{EncoderFrame, PsdFrame, ServoCommand, ValveCommand};
@@ -164,16 +165,15 @@ impl Replay {
         }
         let s = self.summary;
         if let Some(d) = &self.run_dir {
-            let text = format!(
-                "log = {:?}\nticks = {}\nvalves_mismatch = {}\nservos_mismatch = {}\nmissing_actuation = {}\nfirst_mismatch_tick = {}\n",
-                self.log.display().to_string(),
-                s.ticks,
-                s.valves_mismatch,
-                s.servos_mismatch,
-                s.missing,
-                s.first_mismatch.map_or(-1, |t| t as i64)
-            );
-            std::fs::write(d.join("replay_summary.toml"), text)?;
+            let file = ReplaySummaryFile {
+                log: self.log.display().to_string(),
+                ticks: s.ticks,
+                valves_mismatch: s.valves_mismatch,
+                servos_mismatch: s.servos_mismatch,
+                missing_actuation: s.missing,
+                first_mismatch_tick: s.first_mismatch,
+            };
+            std::fs::write(d.join("replay_summary.toml"), toml::to_string(&file)?)?;
         }
         Ok(s)
     }

@@ -126,3 +126,72 @@ impl Summary {
         toml::to_string(self).unwrap_or_else(|e| format!("# cannot write the summary: {e}\n"))
     }
 }
+
+/// What one process asked of the kernel per tick of the control rate (`float bench`, from
+/// its `/proc` counters over the measured window).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct PerTick {
+    /// Read-family system calls (`/proc/PID/io` `syscr`).
+    pub read_calls: f64,
+    /// Write-family system calls (`syscw`).
+    pub write_calls: f64,
+    /// Bytes written (`wchar`).
+    pub write_bytes: f64,
+    /// Voluntary context switches (the process blocked).
+    pub voluntary_switches: f64,
+    /// Involuntary context switches (the process was preempted).
+    pub involuntary_switches: f64,
+}
+
+/// `bench.toml` of `float bench`: the key figures of one bench run.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BenchSummary {
+    /// Control rate (Hz).
+    pub rate_hz: f64,
+    /// Wait strategy.
+    pub wait: String,
+    /// CPU placement.
+    pub placement: String,
+    /// How the rig run ended.
+    pub outcome: String,
+    /// Cycles measured.
+    pub cycles: usize,
+    /// Cycles missed, and of them overlapped by a host stall.
+    pub missed: usize,
+    /// See `missed`.
+    pub missed_in_stall: usize,
+    /// Cycles late, and of them overlapped by a host stall.
+    pub late: usize,
+    /// See `late`.
+    pub late_in_stall: usize,
+    /// Host stalls seen.
+    pub stalls: usize,
+    /// Of the lockstep L assembly (-1: not run).
+    pub lockstep_real_time_factor: f64,
+    /// Every series' median (ns).
+    pub p50_ns: BTreeMap<String, u64>,
+    /// Every series' 99th percentile (ns).
+    pub p99_ns: BTreeMap<String, u64>,
+    /// Per process: what it asked of the kernel per tick.
+    #[serde(default)]
+    pub per_tick: BTreeMap<String, PerTick>,
+}
+
+/// `replay_summary.toml` of the replay source: the log played and how the live pipeline
+/// answered it.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct ReplaySummaryFile {
+    /// The boundary log played.
+    pub log: String,
+    /// Ticks played.
+    pub ticks: u64,
+    /// Ticks whose valve command differed from the recorded one (or did not come).
+    pub valves_mismatch: u64,
+    /// Ticks whose servo command differed (or did not come).
+    pub servos_mismatch: u64,
+    /// Ticks whose actuation did not come in time.
+    pub missing_actuation: u64,
+    /// The first tick that differed, if one did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub first_mismatch_tick: Option<u64>,
+}

@@ -15,6 +15,8 @@
 //!    `Pub`/`Sub` and over a Unix datagram socket, paced at the rig's rate, with the same
 //!    wait strategy, on the CPUs of the rig's hops (one pair per kind of hop in the
 //!    placement: same CPU, across CPUs, or unpinned).
+//!    Meanwhile each process's read and write system calls, bytes written and context
+//!    switches per tick are taken from its `/proc` counters (`procio.rs`).
 //! 3. **Lockstep**: the L assembly (the rig file's scenario) in `lockstep`, as the tests
 //!    run it; its real-time factor (simulated time / wall time, start-up included).
 //!
@@ -39,12 +41,14 @@
 mod baselines;
 pub mod peer;
 mod prepare;
+mod procio;
 mod report;
 mod stalls;
 mod stats;
 
 pub use prepare::prepare;
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
@@ -56,6 +60,7 @@ use float_shared::rig::WaitMode;
 
 use crate::tools::up::{self, Outcome, UpOptions};
 use baselines::{hop_kinds, run_baselines, HopKind};
+use procio::{IoProbe, PerTick};
 use stalls::{segment, stalls, DetectorLog, Detectors, Segment};
 use stats::{read_ticks, rig_figures, RigFigures, Series, Tick};
 
@@ -114,6 +119,8 @@ struct Phases {
     bases: Vec<(HopKind, Series, Series)>,
     /// How the lockstep run ended and its summary, unless skipped.
     lockstep: Option<(Outcome, toml::Table)>,
+    /// Per process of the rig run: what it asked of the kernel per tick.
+    io: BTreeMap<String, PerTick>,
 }
 
 /// Everything the report shows: the phases' figures joined with the detector's stalls.
@@ -134,6 +141,8 @@ struct Results {
     segs: Vec<Segment>,
     /// The host stalls: (start, end, oversleep, cpu), sorted by start.
     st: Vec<(u64, u64, u64, usize)>,
+    /// Per process of the rig run: what it asked of the kernel per tick.
+    io: BTreeMap<String, PerTick>,
 }
 
 /// Runs the bench; returns the folder it wrote.
@@ -171,7 +180,7 @@ fn run_phases(
     base_s: f64,
     segs: &mut Vec<Segment>,
 ) -> Result<Phases> {
-    let (outcome, ticks) = run_rig(pr, dir, rt_rig, segs)?;
+    let (outcome, ticks, io) = run_rig(pr, dir, rt_rig, segs)?;
     let bases = run_baselines(pr, dir, kinds, base_s, segs)?;
     let lockstep = run_lockstep(pr, dir, lk_rig, segs)?;
     Ok(Phases {
@@ -179,19 +188,28 @@ fn run_phases(
         ticks,
         bases,
         lockstep,
+        io,
     })
 }
 
-/// Phase 1: the rig in `realtime` through `float up` for the duration; its tick records.
+/// Phase 1: the rig in `realtime` through `float up` for the duration; its tick records
+/// and each process's system calls and switches per tick (over the duration's middle).
 fn run_rig(
     pr: &Prepared,
     dir: &Path,
     rt_rig: &Path,
     segs: &mut Vec<Segment>,
-) -> Result<(Outcome, Vec<Tick>)> {
+) -> Result<(Outcome, Vec<Tick>, BTreeMap<String, PerTick>)> {
     let o = &pr.opts;
     say!("  running the rig ...");
     let rig_dir = dir.join("rig");
+    let probe = IoProbe::start(
+        std::fs::canonicalize(rt_rig)?,
+        float_shared::rig::PIPELINE.len() + 1,
+        Duration::from_secs(1),
+        Duration::from_secs_f64((o.duration * 0.8).max(0.2)),
+        pr.rate,
+    );
     let (_, outcome) = segment("rig", segs, || {
         up::up(
             rt_rig,
@@ -206,11 +224,12 @@ fn run_rig(
             },
         )
     })?;
+    let io = probe.finish();
     if outcome == Outcome::Interrupted {
         bail!("interrupted");
     }
     let ticks = read_ticks(&rig_dir)?;
-    Ok((outcome, ticks))
+    Ok((outcome, ticks, io))
 }
 
 /// Phase 3: the lockstep L assembly, unless skipped; how it ended and its summary.
@@ -275,5 +294,6 @@ fn judge(
         logs,
         segs,
         st,
+        io: phases.io,
     }
 }

@@ -8,6 +8,7 @@ use std::io::Write as _;
 use std::path::Path;
 
 use anyhow::{bail, Context, Result};
+use float_shared::records::summary::BenchSummary;
 use float_shared::rig::WaitMode;
 use float_shared::rig::{cpu_list_text, PIPELINE};
 use plotters::coord::Shift;
@@ -132,6 +133,7 @@ pub(super) fn write_report(pr: &Prepared, dir: &Path, r: &Results) -> Result<()>
     let cycles = Cycles::of(&r.rf);
     write_cycles(&mut out, pr, r, &cycles)?;
     write_host_stalls(&mut out, pr, r)?;
+    write_kernel(&mut out, r)?;
     let rtf = write_lockstep(&mut out, pr, r)?;
     print!("{out}");
     std::fs::write(dir.join("summary.csv"), &csv)?;
@@ -467,55 +469,68 @@ fn write_raw_files(dir: &Path, r: &Results) -> Result<()> {
     Ok(())
 }
 
-/// `bench.toml`: the key figures, and every series' p50 and p99.
+/// `bench.toml`: the key figures, every series' p50 and p99, and each process's system
+/// calls and switches per tick.
 fn write_bench_toml(dir: &Path, pr: &Prepared, r: &Results, c: &Cycles, rtf: f64) -> Result<()> {
-    let Results {
-        rf,
-        bases,
-        st,
-        outcome,
-        ..
-    } = r;
-    let Cycles {
-        n,
-        missed,
-        late,
-        missed_st,
-        late_st,
-    } = c;
-    let mut bt = String::new();
-    writeln!(bt, "rate_hz = {}", pr.rate)?;
-    writeln!(bt, "wait = {:?}", pr.wait.name())?;
-    writeln!(bt, "placement = {:?}", pr.placement_text)?;
-    writeln!(bt, "outcome = {:?}", outcome_text(outcome))?;
-    writeln!(bt, "cycles = {n}")?;
-    writeln!(bt, "missed = {missed}")?;
-    writeln!(bt, "missed_in_stall = {missed_st}")?;
-    writeln!(bt, "late = {late}")?;
-    writeln!(bt, "late_in_stall = {late_st}")?;
-    writeln!(bt, "stalls = {}", st.len())?;
+    let all = || {
+        r.rf.series
+            .iter()
+            .chain(r.bases.iter().flat_map(|b| [&b.1, &b.2]))
+    };
+    let summary = BenchSummary {
+        rate_hz: pr.rate,
+        wait: pr.wait.name().to_string(),
+        placement: pr.placement_text.clone(),
+        outcome: outcome_text(&r.outcome),
+        cycles: c.n,
+        missed: c.missed,
+        missed_in_stall: c.missed_st,
+        late: c.late,
+        late_in_stall: c.late_st,
+        stalls: r.st.len(),
+        lockstep_real_time_factor: if rtf.is_finite() { rtf } else { -1.0 },
+        p50_ns: all().map(|s| (s.name.clone(), s.q(0.5))).collect(),
+        p99_ns: all().map(|s| (s.name.clone(), s.q(0.99))).collect(),
+        per_tick: r.io.clone(),
+    };
+    std::fs::write(dir.join("bench.toml"), toml::to_string(&summary)?)?;
+    Ok(())
+}
+
+/// The processes' system calls and switches per tick (from their `/proc` counters).
+fn write_kernel(out: &mut String, r: &Results) -> Result<()> {
+    if r.io.is_empty() {
+        writeln!(
+            out,
+            "
+per tick, from /proc: not measured (the rig ended early)"
+        )?;
+        return Ok(());
+    }
     writeln!(
-        bt,
-        "lockstep_real_time_factor = {}",
-        if rtf.is_finite() { rtf } else { -1.0 }
+        out,
+        "
+per tick, from /proc (read/write: the read- and write-family system calls, file \
+         and pipe I/O; iceoryx2's socket calls are not in them; switches: blocked / \
+         preempted):"
     )?;
-    writeln!(bt, "\n[p50_ns]")?;
-    for s in rf
-        .series
-        .iter()
-        .chain(bases.iter().flat_map(|b| [&b.1, &b.2]))
-    {
-        writeln!(bt, "{} = {}", s.name, s.q(0.5))?;
+    writeln!(
+        out,
+        "  {:<11} {:>7} {:>7} {:>9} {:>9} {:>9}",
+        "process", "reads", "writes", "bytes", "blocked", "preempted"
+    )?;
+    for (name, t) in &r.io {
+        writeln!(
+            out,
+            "  {:<11} {:>7.2} {:>7.2} {:>9.0} {:>9.2} {:>9.2}",
+            name,
+            t.read_calls,
+            t.write_calls,
+            t.write_bytes,
+            t.voluntary_switches,
+            t.involuntary_switches
+        )?;
     }
-    writeln!(bt, "\n[p99_ns]")?;
-    for s in rf
-        .series
-        .iter()
-        .chain(bases.iter().flat_map(|b| [&b.1, &b.2]))
-    {
-        writeln!(bt, "{} = {}", s.name, s.q(0.99))?;
-    }
-    std::fs::write(dir.join("bench.toml"), bt)?;
     Ok(())
 }
 
