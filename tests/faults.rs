@@ -1,6 +1,10 @@
 //! The fault-injection suite: real processes over real iceoryx2 services, each case in its
 //! own domain, judged from the plant's ground truth and the run folder.
 //!
+//! One file of about a thousand lines on purpose: it is the README's fault table, one
+//! test per row and the shared fault runner beside them, so a row and its test are found
+//! together.
+//!
 //! - kill -9 of each process at a seeded point of the L assembly: the time from the kill
 //!   to every valve closed and every joint held (from the plant's `actuation.csv`), whether
 //!   the run recovered (restart policy) or stopped safely (stop policy), the records

@@ -23,6 +23,11 @@ use crate::PlantSim;
 
 /// Runs the plant `sim` behind the boundary until SIGTERM (or the scenario's end, then
 /// waits for SIGTERM).
+///
+/// About 100 lines: the plant's tick in the order the boundary contract fixes (frames
+/// out, the actuation awaited, one control period integrated, the tick's records
+/// published, the recorder's lag respected); each part is a call, kept in one place so
+/// the order can be read.
 pub fn serve(p: &mut Process, sim: &mut PlantSim) -> anyhow::Result<()> {
     let psd = p.node.publisher(&topics::HW_PSD)?;
     let enc = p.node.publisher(&topics::HW_ENCODERS)?;

@@ -1,5 +1,8 @@
 //! The PSD acquisition and the state estimator against the planner's ground truth.
 //!
+//! Long (about a thousand lines) because every test runs on the one synthesized truth
+//! built here (`build`), and splitting would split that fixture from its users.
+//!
 //! The truth is the offline planner's L assembly (`Scenario::default_l_assembly`,
 //! `plan::run`), sampled every 10 ms. The PSD frames are synthesized through the plant's
 //! optics with their electrode noise (seeded), the encoder counts from the joint angles,

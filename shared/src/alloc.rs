@@ -48,6 +48,11 @@ pub enum AllocError {
 
 /// Allocates force `f` and moment `m` about the point `c` (all in one frame, usually F0)
 /// to the two quad-thrusters with least total thrust.
+///
+/// Long (about 100 lines) because it is one derivation read top to bottom: the split of
+/// the force between the thrusters that makes the moment, the one free parameter along
+/// their line and its interval within every axis's thrust limit, and the least total
+/// thrust over that interval; cut, its steps would pass the same dozen locals around.
 pub fn allocate(
     thrusters: [&QuadThruster; 2],
     c: DVec2,

@@ -1,6 +1,9 @@
 //! The byte layout of every wire payload, pinned: it is a contract with the testbed's
 //! drivers, which read and write these structs from C by hand.
 //!
+//! Long (900 lines) because it lists every field of every payload with its offset: the
+//! length is the contract written out.
+//!
 //! Two checks per payload:
 //! - the layout: `offset_of!` of every field, `size_of` and `align_of`, against the
 //!   numbers a C driver computes from the field list (each offset is the previous field's

@@ -208,6 +208,23 @@ struct Watch {
 }
 
 impl Watch {
+    /// Watches the supervisor's status and the health of the processes `names`.
+    fn new<'a>(node: &RigNode, names: impl Iterator<Item = &'a str>) -> anyhow::Result<Self> {
+        let mut health = Vec::new();
+        for n in names {
+            health.push((
+                n.to_string(),
+                node.reader(&topics::health(n))?,
+                Health::default(),
+            ));
+        }
+        Ok(Self {
+            health,
+            status: node.reader(&topics::SUPERVISOR)?,
+            last_status: SupervisorStatus::default(),
+        })
+    }
+
     fn poll(&mut self) -> anyhow::Result<()> {
         for (_, sub, h) in self.health.iter_mut() {
             for x in sub.drain()? {
@@ -224,6 +241,157 @@ impl Watch {
             .iter()
             .find(|(n, _, _)| n == name)
             .map(|(_, _, h)| h)
+    }
+}
+
+/// The process set while it runs: its children, what it watches of them, its restarts.
+struct Set<'a> {
+    rig: &'a RigConfig,
+    rig_abs: PathBuf,
+    dir: PathBuf,
+    watch: Watch,
+    procs: Vec<Proc>,
+    restarts: Vec<(String, String)>,
+}
+
+impl Set<'_> {
+    /// Starts the consumers in order, each once the one before reported ready, then the
+    /// boundary (`(name, binary)`, none for external drivers). A process that died while
+    /// starting is the outcome.
+    fn start_all(&mut self, boundary: Option<(&str, &str)>) -> anyhow::Result<Option<Outcome>> {
+        for n in CONSUMERS {
+            self.procs
+                .push(spawn(n, n, &self.rig_abs, &self.dir, false)?);
+            let t = Instant::now();
+            loop {
+                self.watch.poll()?;
+                if self
+                    .watch
+                    .health(n)
+                    .is_some_and(|h| h.state >= HealthState::Ready.into())
+                {
+                    break;
+                }
+                if let Some(st) = self
+                    .procs
+                    .last_mut()
+                    .and_then(|p| p.child.try_wait().ok().flatten())
+                {
+                    return Ok(Some(Outcome::Died(n.into(), describe(st))));
+                }
+                if t.elapsed() > Duration::from_secs(20) {
+                    bail!(
+                        "{n} did not report ready within 20 s (see {}/{n}.log)",
+                        self.dir.display()
+                    );
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+        }
+        if let Some((name, bin)) = boundary {
+            self.procs
+                .push(spawn(name, bin, &self.rig_abs, &self.dir, false)?);
+        }
+        Ok(None)
+    }
+
+    /// Applies each dead child's policy: the end of a replay is the end of the run; a
+    /// process that reported its failure, or one whose policy is to stop, ends the run;
+    /// one whose policy is restart is started again (ten restarts at most).
+    fn check_children(&mut self, say: &dyn Fn(&str)) -> anyhow::Result<Option<Outcome>> {
+        let rig = self.rig;
+        for p in self.procs.iter_mut() {
+            let Ok(Some(st)) = p.child.try_wait() else {
+                continue;
+            };
+            let name = p.name.clone();
+            let how = describe(st);
+            if name == "plant" && st.success() && matches!(rig.boundary, Boundary::Replay { .. }) {
+                say("replay source reached the end of its log");
+                return Ok(Some(Outcome::Done));
+            }
+            let policy = match name.as_str() {
+                "recorder" => rig.processes.recorder.policy,
+                "plant" => rig.processes.plant.policy,
+                "psd" => rig.processes.psd.policy,
+                "estimator" => rig.processes.estimator.policy,
+                "supervisor" => rig.processes.supervisor.policy,
+                _ => rig.processes.actuator.policy,
+            };
+            eprintln!("float up: {name} died ({how})");
+            // A process that reported its failure (the recorder's full disk, ...) would
+            // fail again: the run stops, with its reason.
+            let failed = self
+                .watch
+                .health(&name)
+                .filter(|h| h.health_state() == Ok(HealthState::Failed))
+                .map(|h| wire::msg(&h.msg));
+            if let Some(why) = failed {
+                return Ok(Some(Outcome::Died(name, format!("{how}; {why}"))));
+            }
+            if policy == Policy::Restart && self.restarts.len() < 10 {
+                self.restarts.push((name.clone(), how));
+                eprintln!("float up: restarting {name}");
+                *p = spawn(&name, &name, &self.rig_abs, &self.dir, true)?;
+            } else {
+                return Ok(Some(Outcome::Died(name, how)));
+            }
+        }
+        Ok(None)
+    }
+
+    /// The progress line: step, primitive, progress, simulated time, real-time factor,
+    /// deadline misses, and whether the supervisor holds.
+    fn progress_line(&self, started: Instant) -> String {
+        let s = self.watch.last_status;
+        let plant = self.watch.health("plant").copied().unwrap_or_default();
+        let sim_t = plant.stamp.tick_ns as f64 * 1e-9;
+        let wall = started.elapsed().as_secs_f64();
+        let misses: u64 = self
+            .watch
+            .health
+            .iter()
+            .map(|(_, _, h)| h.missed_deadlines)
+            .sum();
+        format!(
+            "  step {}/{} {:<4} {:>5.1}%  sim t {:>7.2} s  real-time factor {:>6.2}  deadline misses {}{}",
+            s.step + 1,
+            s.n_steps,
+            s.step_primitive().map_or("?", Primitive::name),
+            s.progress * 100.0,
+            sim_t,
+            sim_t / wall.max(1e-9),
+            misses,
+            if s.run_state() == Ok(RunState::Holding) {
+                "  HOLDING"
+            } else {
+                ""
+            }
+        )
+    }
+
+    /// Stops the set in order: the supervisor (its stream ends: the actuator holds safe),
+    /// sensing, the actuator, the hardware, and the recorder last (it records everything
+    /// before, given time to drain and complete `run.mcap`). Returns how each ended.
+    fn stop_all(&mut self) -> Vec<(String, String)> {
+        let mut exits = Vec::new();
+        for name in [
+            "supervisor",
+            "estimator",
+            "psd",
+            "actuator",
+            "plant",
+            "recorder",
+        ] {
+            if let Some(p) = self.procs.iter_mut().find(|p| p.name == name) {
+                let grace = Duration::from_secs(if name == "recorder" { 20 } else { 3 });
+                exits.push((name.to_string(), stop(p, grace)));
+            }
+            if name == "supervisor" {
+                wait_until_safe(&mut self.watch, &mut self.procs, Duration::from_secs(1));
+            }
+        }
+        exits
     }
 }
 
@@ -261,55 +429,25 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
         }
     ));
     let node = RigNode::new(&rig.domain, "float-up")?;
-    let mut watch = Watch {
-        health: Vec::new(),
-        status: node.reader(&topics::SUPERVISOR)?,
-        last_status: SupervisorStatus::default(),
-    };
     let boundary = match &rig.boundary {
         Boundary::Plant => Some(("plant", "plant")),
         Boundary::Replay { .. } => Some(("plant", "replay")),
         Boundary::External => None,
     };
-    for n in CONSUMERS.iter().copied().chain(boundary.map(|b| b.0)) {
-        watch.health.push((
-            n.to_string(),
-            node.reader(&topics::health(n))?,
-            Health::default(),
-        ));
-    }
+    let names = CONSUMERS.iter().copied().chain(boundary.map(|b| b.0));
+    let watch = Watch::new(&node, names)?;
     let started = Instant::now();
-    let mut procs: Vec<Proc> = Vec::new();
-    let mut restarts: Vec<(String, String)> = Vec::new();
+    let mut set = Set {
+        rig: &rig,
+        rig_abs,
+        dir: dir.clone(),
+        watch,
+        procs: Vec::new(),
+        restarts: Vec::new(),
+    };
     let result = (|| -> anyhow::Result<Outcome> {
-        for n in CONSUMERS {
-            procs.push(spawn(n, n, &rig_abs, &dir, false)?);
-            let t = Instant::now();
-            loop {
-                watch.poll()?;
-                if watch
-                    .health(n)
-                    .is_some_and(|h| h.state >= HealthState::Ready.into())
-                {
-                    break;
-                }
-                if let Some(st) = procs
-                    .last_mut()
-                    .and_then(|p| p.child.try_wait().ok().flatten())
-                {
-                    return Ok(Outcome::Died(n.into(), describe(st)));
-                }
-                if t.elapsed() > Duration::from_secs(20) {
-                    bail!(
-                        "{n} did not report ready within 20 s (see {}/{n}.log)",
-                        dir.display()
-                    );
-                }
-                std::thread::sleep(Duration::from_millis(5));
-            }
-        }
-        if let Some((name, bin)) = boundary {
-            procs.push(spawn(name, bin, &rig_abs, &dir, false)?);
+        if let Some(died) = set.start_all(boundary)? {
+            return Ok(died);
         }
         say(&format!(
             "all processes started in {:.2} s",
@@ -324,47 +462,11 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
             if opts.max_wall.is_some_and(|m| started.elapsed() > m) {
                 return Ok(Outcome::TimedOut);
             }
-            watch.poll()?;
-            for p in procs.iter_mut() {
-                let Ok(Some(st)) = p.child.try_wait() else {
-                    continue;
-                };
-                let name = p.name.clone();
-                let how = describe(st);
-                if name == "plant"
-                    && st.success()
-                    && matches!(rig.boundary, Boundary::Replay { .. })
-                {
-                    say("replay source reached the end of its log");
-                    return Ok(Outcome::Done);
-                }
-                let policy = match name.as_str() {
-                    "recorder" => rig.processes.recorder.policy,
-                    "plant" => rig.processes.plant.policy,
-                    "psd" => rig.processes.psd.policy,
-                    "estimator" => rig.processes.estimator.policy,
-                    "supervisor" => rig.processes.supervisor.policy,
-                    _ => rig.processes.actuator.policy,
-                };
-                eprintln!("float up: {name} died ({how})");
-                // A process that reported its failure (the recorder's full disk, ...)
-                // would fail again: the run stops, with its reason.
-                let failed = watch
-                    .health(&name)
-                    .filter(|h| h.health_state() == Ok(HealthState::Failed))
-                    .map(|h| wire::msg(&h.msg));
-                if let Some(why) = failed {
-                    return Ok(Outcome::Died(name, format!("{how}; {why}")));
-                }
-                if policy == Policy::Restart && restarts.len() < 10 {
-                    restarts.push((name.clone(), how));
-                    eprintln!("float up: restarting {name}");
-                    *p = spawn(&name, &name, &rig_abs, &dir, true)?;
-                } else {
-                    return Ok(Outcome::Died(name, how));
-                }
+            set.watch.poll()?;
+            if let Some(end) = set.check_children(&say)? {
+                return Ok(end);
             }
-            let s = watch.last_status;
+            let s = set.watch.last_status;
             match s.run_state() {
                 Ok(RunState::Done) => return Ok(Outcome::Done),
                 Ok(RunState::Failed) => return Ok(Outcome::Failed(wire::msg(&s.msg))),
@@ -373,53 +475,17 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
             if !opts.quiet && (last_print.elapsed() >= opts.progress_every || s.step != last_step) {
                 last_print = Instant::now();
                 last_step = s.step;
-                let plant = watch.health("plant").copied().unwrap_or_default();
-                let sim_t = plant.stamp.tick_ns as f64 * 1e-9;
-                let wall = started.elapsed().as_secs_f64();
-                let misses: u64 = watch
-                    .health
-                    .iter()
-                    .map(|(_, _, h)| h.missed_deadlines)
-                    .sum();
-                say!(
-                    "  step {}/{} {:<4} {:>5.1}%  sim t {:>7.2} s  real-time factor {:>6.2}  deadline misses {}{}",
-                    s.step + 1,
-                    s.n_steps,
-                    s.step_primitive().map_or("?", Primitive::name),
-                    s.progress * 100.0,
-                    sim_t,
-                    sim_t / wall.max(1e-9),
-                    misses,
-                    if s.run_state() == Ok(RunState::Holding) {
-                        "  HOLDING"
-                    } else {
-                        ""
-                    }
-                );
+                say!("{}", set.progress_line(started));
             }
             std::thread::sleep(Duration::from_millis(20));
         }
     })();
-    // Stop in order: the supervisor (its stream ends: the actuator holds safe), sensing,
-    // the actuator, the hardware, and the recorder last (it records everything before).
-    let mut exits = Vec::new();
-    for name in [
-        "supervisor",
-        "estimator",
-        "psd",
-        "actuator",
-        "plant",
-        "recorder",
-    ] {
-        if let Some(p) = procs.iter_mut().find(|p| p.name == name) {
-            // The recorder last, given time to drain and complete `run.mcap`.
-            let grace = Duration::from_secs(if name == "recorder" { 20 } else { 3 });
-            exits.push((name.to_string(), stop(p, grace)));
-        }
-        if name == "supervisor" {
-            wait_until_safe(&mut watch, &mut procs, Duration::from_secs(1));
-        }
-    }
+    let exits = set.stop_all();
+    let Set {
+        mut watch,
+        restarts,
+        ..
+    } = set;
     let _ = watch.poll();
     let wall = started.elapsed().as_secs_f64();
     let healths: Vec<(String, Health)> = watch

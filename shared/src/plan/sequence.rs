@@ -18,6 +18,9 @@ use super::{Motion, NodeReport, PlanError};
 impl<'a> Planner<'a> {
     /// PDK (arm given) or PDR (slot given): propel, dock, then pick or release, so that
     /// the table ends with the rates the strategy wants.
+    ///
+    /// Long: the paper's PDK / PDR sequence of nodes 1 to 4 (Fig. 8) in its order, each
+    /// node a few lines that use the maps of the nodes before it.
     pub(super) fn pd_sequence(
         &mut self,
         w: usize,

@@ -649,6 +649,9 @@ impl RigConfig {
     }
 
     /// Every problem, as `path: message`.
+    ///
+    /// Long: one range check per key of the rig file, in the file's order, so a key and
+    /// its rule are found together.
     pub fn validate(&self) -> Vec<String> {
         let mut out = Vec::new();
         let pos = |v: f64, p: &str, out: &mut Vec<String>| {

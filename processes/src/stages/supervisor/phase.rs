@@ -89,6 +89,10 @@ impl Supervisor {
     }
 
     /// Carries the current phase on by one cycle (not holding).
+    ///
+    /// Long: the supervisor's state machine, one match arm per phase (start, self motion,
+    /// propulsion, docking, pickup, release, wait), each arm short; split by phase the
+    /// transitions would no longer be seen side by side.
     pub(super) fn advance(&mut self, t: f64, tick: u64, est: &Estimate, enc: &EncoderFrame) {
         let phase = self.phase.clone();
         match phase {

@@ -35,6 +35,10 @@ const LANE_COLORS: [RGBColor; 4] = [
 ];
 
 /// Draws the actuation plot of `run` (a run folder's `data`) on `root`, titled `title`.
+///
+/// Long: the panels one after the other (strip, hold lanes, two thrusters' valves,
+/// capture offsets), each a run of plotters calls; the numbers are computed in
+/// `closed.rs`, apart from the drawing.
 pub(super) fn draw_actuation<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     data: &Data,

@@ -45,6 +45,9 @@ fn band_color(c: RGBColor) -> RGBAColor {
 }
 
 /// Draws the estimate plot of `run` (a run folder's `data`) on `root`, titled `title`.
+///
+/// Long: three columns of six panels drawn in one loop with their bands and counts; the
+/// errors and bands are computed in `closed.rs`.
 pub(super) fn draw_estimate<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     data: &Data,

@@ -228,6 +228,9 @@ pub(super) fn instants(data: &Data) -> Vec<Instant> {
 }
 
 /// Draws the table plot of `data` on `root` in `layout`, titled `title`.
+///
+/// Long: the layers one after the other (granite, outlines at the chosen instants,
+/// paths, end markers), each a run of plotters calls.
 pub(super) fn draw_table<DB: DrawingBackend>(
     root: DrawingArea<DB, Shift>,
     data: &Data,
@@ -474,6 +477,8 @@ where
     Ok(())
 }
 
+/// The table plot's legend: a swatch and a label per body class and path, drawn row by
+/// row (long for the rows, not for logic).
 fn draw_table_legend<DB: DrawingBackend>(
     area: &DrawingArea<DB, Shift>,
     data: &Data,

@@ -49,6 +49,9 @@ pub(super) struct Index<'a> {
 }
 
 /// Every field on its own. Returns the lookups and which outlines are usable.
+///
+/// Long: one check per field of the scenario file in the file's order (a list, no logic
+/// between the checks).
 pub(super) fn fields<'a>(raw: &'a ScenarioFile, out: &mut Problems) -> Index<'a> {
     if let Some(n) = &raw.name {
         name(n, "name", out);

@@ -69,6 +69,9 @@ pub(in crate::scenario) fn joints_within_limits(
 
 /// The steps: durations, references, and the scenario's budgets of simulated time,
 /// integration steps and record size.
+///
+/// Long: one match arm per kind of step with its fields' rules, and the budgets summed
+/// over all of them.
 pub(in crate::scenario) fn steps(raw: &ScenarioFile, index: &Index, out: &mut Problems) {
     let mut total = 0.0;
     let mut integrated = 0.0;
