@@ -12,9 +12,10 @@ use plotters::style::text_anchor::{HPos, VPos};
 
 use super::closed::{captures, hold_intervals, tick_period, valve_on_times, LANES};
 use super::data::{Data, Run};
-use super::style::{decimate, font, font_at, tick, AS_COLOR, GRID, MS_COLOR, NOZZLE_COLORS, TEXT};
+use super::style::{decimate, font_at, AS_COLOR, GRID, MS_COLOR, NOZZLE_COLORS, TEXT};
 use super::timeline::{
-    draw_strip, impulsive_events, mark_steps_and_events, padded_range, shade_spans, TimeChart,
+    draw_strip, impulsive_events, mark_steps_and_events, padded_range, shade_spans, time_mesh,
+    titled_page, TimeChart,
 };
 
 /// The size of the actuation plot (pixels).
@@ -48,8 +49,7 @@ pub(super) fn draw_actuation<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    root.fill(&WHITE)?;
-    let area = root.margin(8, 0, 0, 0).titled(title, font(26.0))?;
+    let area = titled_page(&root, title)?;
     let (t0, t1) = data.time_range();
     let spans = data.spans();
     let events = impulsive_events(data);
@@ -74,22 +74,8 @@ where
             .y_label_area_size(Y_LABELS)
             .build_cartesian_2d(t0..t1, lo..hi)
     };
-    let mesh = |chart: &mut TimeChart<'_, DB>, desc: &str, bottom: bool| -> Result<()> {
-        let mut m = chart.configure_mesh();
-        m.y_desc(desc)
-            .label_style(font(15.0))
-            .axis_desc_style(font(17.0))
-            .bold_line_style(GRID.mix(0.9))
-            .light_line_style(GRID.mix(0.3))
-            .y_labels(5)
-            .y_label_formatter(&tick);
-        if bottom {
-            m.x_desc("t (s)").x_label_formatter(&tick);
-        } else {
-            m.x_label_formatter(&|_| String::new());
-        }
-        m.draw()?;
-        Ok(())
+    let mesh = |chart: &mut TimeChart<'_, DB>, desc: &str, bottom: bool| {
+        time_mesh(chart, desc, (5, 10), 15.0, bottom)
     };
     let item = font_at(15.0, HPos::Left, VPos::Center);
 

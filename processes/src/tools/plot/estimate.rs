@@ -10,9 +10,10 @@ use plotters::style::text_anchor::{HPos, VPos};
 
 use super::closed::{estimate_error, within_band, ErrorPoint, QUANTITIES};
 use super::data::{Data, Run};
-use super::style::{decimate, font, font_at, tick, GRID, SYSTEM_COLORS, TEXT};
+use super::style::{decimate, font_at, SYSTEM_COLORS, TEXT};
 use super::timeline::{
-    draw_strip, impulsive_events, mark_steps_and_events, padded_range, shade_spans,
+    draw_strip, impulsive_events, mark_steps_and_events, padded_range, shade_spans, time_mesh,
+    titled_page,
 };
 
 /// The size of the estimate plot (pixels).
@@ -57,8 +58,7 @@ pub(super) fn draw_estimate<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    root.fill(&WHITE)?;
-    let area = root.margin(8, 0, 0, 0).titled(title, font(26.0))?;
+    let area = titled_page(&root, title)?;
     let (key, area) = area.split_vertically(32);
     key.draw(&Text::new(
         "line: estimate \u{2212} truth (systems.csv);  band: \u{b1}3\u{3c3} of the filter \
@@ -116,21 +116,7 @@ where
                 .y_label_area_size(Y_LABELS)
                 .build_cartesian_2d(t0..t1, lo..hi)?;
             shade_spans(&mut chart, &spans, (lo, hi))?;
-            let mut mesh = chart.configure_mesh();
-            mesh.y_desc(desc)
-                .label_style(font(13.0))
-                .axis_desc_style(font(15.0))
-                .bold_line_style(GRID.mix(0.9))
-                .light_line_style(GRID.mix(0.3))
-                .y_labels(5)
-                .x_labels(6)
-                .y_label_formatter(&tick);
-            if bottom {
-                mesh.x_desc("t (s)").x_label_formatter(&tick);
-            } else {
-                mesh.x_label_formatter(&|_| String::new());
-            }
-            mesh.draw()?;
+            time_mesh(&mut chart, desc, (5, 6), 13.0, bottom)?;
             mark_steps_and_events(&mut chart, &spans, &events, (t0, t1), (lo, hi))?;
             let color = SYSTEM_COLORS[s];
             for points in &runs {

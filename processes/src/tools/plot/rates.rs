@@ -8,9 +8,10 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, VPos};
 
 use super::data::{Data, SystemRow};
-use super::style::{decimate, font, font_at, tick, GRID, NOZZLE_COLORS, SYSTEM_COLORS};
+use super::style::{decimate, font_at, NOZZLE_COLORS, SYSTEM_COLORS};
 use super::timeline::{
-    draw_strip, impulsive_events, mark_steps_and_events, padded_range, shade_spans,
+    draw_strip, impulsive_events, mark_steps_and_events, padded_range, shade_spans, time_mesh,
+    titled_page,
 };
 
 /// The size of the rates plot (pixels).
@@ -108,8 +109,7 @@ pub(super) fn draw_rates<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    root.fill(&WHITE)?;
-    let area = root.margin(8, 0, 0, 0).titled(title, font(26.0))?;
+    let area = titled_page(&root, title)?;
     let (t0, t1) = data.time_range();
     let spans = data.spans();
     let events = impulsive_events(data);
@@ -147,20 +147,7 @@ where
             .y_label_area_size(RATES_Y_LABELS)
             .build_cartesian_2d(t0..t1, lo..hi)?;
         shade_spans(&mut chart, &spans, (lo, hi))?;
-        let mut mesh = chart.configure_mesh();
-        mesh.y_desc(panel.y_desc)
-            .label_style(font(15.0))
-            .axis_desc_style(font(17.0))
-            .bold_line_style(GRID.mix(0.9))
-            .light_line_style(GRID.mix(0.3))
-            .y_labels(6)
-            .y_label_formatter(&tick);
-        if bottom {
-            mesh.x_desc("t (s)").x_label_formatter(&tick);
-        } else {
-            mesh.x_label_formatter(&|_| String::new());
-        }
-        mesh.draw()?;
+        time_mesh(&mut chart, panel.y_desc, (6, 10), 15.0, bottom)?;
         mark_steps_and_events(&mut chart, &spans, &events, (t0, t1), (lo, hi))?;
         for (_, color, points) in panel.series.iter().rev() {
             let points = decimate(points, buckets);

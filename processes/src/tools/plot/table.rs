@@ -16,6 +16,7 @@ use super::style::{
     font, font_at, thin_path, tick, time_label, AS_COLOR, GRANITE_EDGE, GRANITE_FILL, GRID,
     MS_COLOR, ROBOT_COLOR, RS_SYSTEM_COLOR, TEXT, WORKPIECE_COLOR,
 };
+use super::timeline::titled_page;
 
 /// What a body belongs to, which decides its colour.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -240,8 +241,7 @@ pub(super) fn draw_table<DB: DrawingBackend>(
 where
     DB::ErrorType: 'static,
 {
-    root.fill(&WHITE)?;
-    let area = root.margin(8, 0, 0, 0).titled(title, font(26.0))?;
+    let area = titled_page(&root, title)?;
     let (w, _) = area.dim_in_pixel();
     let (plot_area, legend_area) = area.split_horizontally(w - TABLE_LEGEND_WIDTH);
 

@@ -10,11 +10,53 @@ use plotters::prelude::*;
 use plotters::style::text_anchor::{HPos, VPos};
 
 use super::data::{Data, Span};
-use super::style::{font_at, primitive_color, TEXT};
+use super::style::{font, font_at, primitive_color, tick, GRID, TEXT};
 
 /// A panel's chart on the time axis.
 pub(super) type TimeChart<'a, DB> =
     ChartContext<'a, DB, Cartesian2d<RangedCoordf64, RangedCoordf64>>;
+
+/// The white page of a plot with its title: the area below the title.
+pub(super) fn titled_page<DB: DrawingBackend>(
+    root: &DrawingArea<DB, Shift>,
+    title: &str,
+) -> Result<DrawingArea<DB, Shift>>
+where
+    DB::ErrorType: 'static,
+{
+    root.fill(&WHITE)?;
+    Ok(root.margin(8, 0, 0, 0).titled(title, font(26.0))?)
+}
+
+/// The grid and labels of a time-series panel: `y_desc` with `labels` (y, x) labels in
+/// text of `size` points, the time axis labelled only on the `bottom` panel.
+pub(super) fn time_mesh<DB: DrawingBackend>(
+    chart: &mut TimeChart<'_, DB>,
+    y_desc: &str,
+    labels: (usize, usize),
+    size: f64,
+    bottom: bool,
+) -> Result<()>
+where
+    DB::ErrorType: 'static,
+{
+    let mut m = chart.configure_mesh();
+    m.y_desc(y_desc)
+        .label_style(font(size))
+        .axis_desc_style(font(size + 2.0))
+        .bold_line_style(GRID.mix(0.9))
+        .light_line_style(GRID.mix(0.3))
+        .y_labels(labels.0)
+        .x_labels(labels.1)
+        .y_label_formatter(&tick);
+    if bottom {
+        m.x_desc("t (s)").x_label_formatter(&tick);
+    } else {
+        m.x_label_formatter(&|_| String::new());
+    }
+    m.draw()?;
+    Ok(())
+}
 
 /// The events of `events.csv` that are not a step's start or end, grouped by time: time
 /// and label. The `-`/`+` sides of an event (before/after the impulse) are merged
