@@ -67,12 +67,7 @@ impl Detectors {
 /// Per CPU, from `/proc/stat` (ns): `[busy, all, steal]`, busy counting every state but
 /// idle and iowait (steal included).
 fn cpu_times() -> HashMap<usize, [u64; 3]> {
-    extern "C" {
-        fn sysconf(name: i32) -> i64;
-    }
-    const SC_CLK_TCK: i32 = 2;
-    // SAFETY: sysconf only reads a constant of the system.
-    let hz = unsafe { sysconf(SC_CLK_TCK) }.max(1) as u64;
+    let hz = float_shared::rig::sys::clock_ticks_per_second();
     let mut m = HashMap::new();
     if let Ok(t) = std::fs::read_to_string("/proc/stat") {
         for l in t.lines() {
