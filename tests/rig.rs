@@ -50,6 +50,22 @@ fn the_l_assembly_closes_the_loop_through_all_processes() {
         3,
         "two pickup dockings and one release docking"
     );
+    // The docking errors the latch absorbed: each within its capture tolerance (the
+    // README's accuracy figure), none zero (a latch that snaps without an offset would
+    // hide the closed loop's error).
+    let tol = float_shared::rig::PlantConfig::default().latch_tolerance;
+    float_shared::records::PLANT_EVENTS
+        .for_each(dir, |e, _| {
+            if e.event == "capture" {
+                let off = e.offset_m.expect("a capture's offset");
+                assert!(
+                    off > 0.0 && off < tol,
+                    "capture offset {off} m, tolerance {tol} m"
+                );
+            }
+            Ok(())
+        })
+        .unwrap();
     for sys in ["MS", "AS"] {
         let (ev, ew) = (
             f(&s, &["final_rates", sys, "error_mps"]),
@@ -60,7 +76,9 @@ fn the_l_assembly_closes_the_loop_through_all_processes() {
             ev * 1e3,
             ew
         );
-        assert!(ev < 0.005 && ew < 0.5, "{sys}: {ev} m/s, {ew} deg/s");
+        // Below the rates the strategy asks (2-4 mm/s, 0.2 deg/s: tables left at rest
+        // fail): seen here 0.11-0.16 mm/s and 0.003-0.034 deg/s.
+        assert!(ev < 3e-4 && ew < 0.05, "{sys}: {ev} m/s, {ew} deg/s");
     }
     let rtf = f(&s, &["real_time_factor"]);
     println!("lockstep real-time factor {rtf:.1}");
