@@ -224,12 +224,18 @@ fn lockstep_runs_are_identical_and_replay_gives_the_same_decisions() {
         assert!(x == y, "{file} differs between two lockstep runs");
         assert!(!x.is_empty());
     }
-    // Replay the recorded boundary log into a fresh pipeline.
+    // Replay the recorded boundary log into a fresh pipeline whose `[plant]` differs in
+    // emulator-only settings (servo gains, latch, drag, tilt, the dead-man, and the PSD
+    // noise injected, which the acquisition once read as its own): the same controller
+    // inputs must give the same commands, so nothing of the control path reads `[plant]`.
     let replay = TestRig::new(
         env!("CARGO_TARGET_TMPDIR"),
         "replay",
         &format!(
-            "[boundary]\nsource = \"replay\"\nlog = {:?}\n",
+            "[boundary]\nsource = \"replay\"\nlog = {:?}\n\
+             [plant]\ndrag = 0.05\ntilt_deg = [0.1, -0.2]\nlatch_tolerance = 0.01\n\
+             latch_angle_deg = 6.0\ncommand_timeout_periods = 5\n\
+             [plant.servo]\nkp = 7.0\n[plant.psd]\nnoise = 0.004\n",
             a.join("boundary.bin").display().to_string()
         ),
         None,

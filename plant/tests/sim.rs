@@ -437,8 +437,8 @@ fn valve_delays_give_the_expected_impulse() {
     let sc = scenario();
     let rig = rig();
     let (open, close) = (
-        rig.plant.valve_open_ms * 1e-3,
-        rig.plant.valve_close_ms * 1e-3,
+        rig.hardware.valve_open_ms * 1e-3,
+        rig.hardware.valve_close_ms * 1e-3,
     );
     let fmax = sc.model.robot.thruster_1.max_thrust;
     // (on-times of the first periods in ms, expected open time in s)
@@ -556,7 +556,7 @@ fn a_setpoint_step_is_tracked_within_the_limits() {
 fn encoders_are_quantised_and_bulbs_off_the_field_are_not_seen() {
     let sc = scenario();
     let rig = rig();
-    let n = rig.plant.encoder_counts;
+    let n = rig.hardware.encoder_counts;
     let mut sim = PlantSim::new(&sc, &rig).unwrap();
     let e = sim.encoder_frame();
     let q = sim.robot_state().q;

@@ -202,7 +202,11 @@ impl Setup {
     /// A supervisor in the state it had at the window start: a new one fed the recorded
     /// estimates and encoder frames of every tick before it.
     fn supervisor(&self) -> Supervisor {
-        let mut sup = Supervisor::new(&self.sc, &self.rig.supervisor, self.rig.plant.prismatic_s);
+        let mut sup = Supervisor::new(
+            &self.sc,
+            &self.rig.supervisor,
+            self.rig.hardware.prismatic_s,
+        );
         for t in &self.ticks[..self.a] {
             sup.step(sup_inputs(t));
             sup.after_command();

@@ -161,7 +161,7 @@ fn build() -> Truth {
             t,
             sys: [row(&s.rs), row(&s.ms), row(&s.as_)],
             bulbs,
-            counts: encoder_counts(&w.robot.q, rig.plant.encoder_counts),
+            counts: encoder_counts(&w.robot.q, rig.hardware.encoder_counts),
             qd: w.robot.qd,
             valves: ValveCommand {
                 stamp,
@@ -327,7 +327,7 @@ fn run(
         AcquisitionConfig::from_rig(&tr.rig, &tr.scenario.model.granite),
     );
     let opts = EstimatorOptions {
-        encoder_counts: tr.rig.plant.encoder_counts,
+        encoder_counts: tr.rig.hardware.encoder_counts,
         ..EstimatorOptions::default()
     };
     let mut est = Estimator::with_options(&tr.scenario, &tr.rig.estimator, opts);

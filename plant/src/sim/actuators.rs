@@ -202,10 +202,7 @@ impl PlantSim {
 
     /// Applies this period's valve timings from `t0`.
     pub(super) fn apply_valve_command(&mut self, valves: &ValveCommand, t0: f64, period: f64) {
-        let (d_open, d_close) = (
-            self.cfg.valve_open_ms * 1e-3,
-            self.cfg.valve_close_ms * 1e-3,
-        );
+        let (d_open, d_close) = (self.hw.valve_open_ms * 1e-3, self.hw.valve_close_ms * 1e-3);
         for (v, &on_ns) in self.valves.iter_mut().zip(valves.on_ns.iter()) {
             let on = (on_ns as f64 * 1e-9).min(period);
             v.command(t0, on, period, d_open, d_close);
@@ -230,7 +227,7 @@ impl PlantSim {
     /// states follow their commands.
     pub(super) fn advance_tools(&mut self, h: f64) {
         for a in 0..2 {
-            let dz = h / self.cfg.prismatic_s;
+            let dz = h / self.hw.prismatic_s;
             // Travel in whole physics steps: `prismatic_s / h` steps (to 1e-9) reach the end.
             let z = self.prismatic_pos[a] + if self.prismatic_cmd[a] { dz } else { -dz };
             self.prismatic_pos[a] = if z >= 1.0 - 1e-9 {

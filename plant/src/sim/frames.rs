@@ -155,7 +155,7 @@ impl PlantSim {
         let counts = self
             .robot
             .q
-            .map(|q| encoder_counts(q, self.cfg.encoder_counts));
+            .map(|q| encoder_counts(q, self.hw.encoder_counts));
         EncoderFrame {
             stamp: self.stamp(),
             counts,

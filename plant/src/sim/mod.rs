@@ -143,7 +143,7 @@ pub use observe::PhysicsStep;
 use float_shared::geom::{rotate, Pose, Twist};
 use float_shared::kinematics::{body_frames, RobotInertia, NB, NJ};
 use float_shared::model::{ArmId, MassProps, Model, TableId};
-use float_shared::rig::{PlantConfig, RigConfig};
+use float_shared::rig::{HardwareConfig, PlantConfig, RigConfig};
 use float_shared::scenario::Scenario;
 use float_shared::wire::{ServoCommand, ValveCommand, MAX_BODIES, NOZZLES};
 use float_shared::world::{Owner, RobotState, TableState, World};
@@ -192,6 +192,8 @@ pub enum SimError {
 pub struct PlantSim {
     model: Model,
     cfg: PlantConfig,
+    /// The facility's facts it emulates (valve delays, encoder counts, prismatic time).
+    hw: HardwareConfig,
     /// Physics step (s).
     h: f64,
     substeps: usize,
@@ -327,6 +329,7 @@ impl PlantSim {
             table_mp: [MassProps::default(); 2],
             model,
             cfg: p.clone(),
+            hw: rig.hardware.clone(),
             h,
             substeps: rig.substeps(),
             period_ns: rig.period_ns(),

@@ -22,7 +22,7 @@ fn main() -> ExitCode {
         let command = p.node.publisher(&topics::COMMAND)?;
         let membership = p.node.publisher(&topics::MEMBERSHIP)?;
         let log = p.node.publisher(&topics::STEP_LOG)?;
-        let mut sup = Supervisor::new(&p.scenario, &p.rig.supervisor, p.rig.plant.prismatic_s);
+        let mut sup = Supervisor::new(&p.scenario, &p.rig.supervisor, p.rig.hardware.prismatic_s);
         status.send(sup.status())?;
         p.set_health(HealthState::Ready, "waiting for estimates")?;
         let (mut switches, mut reported_end) = (Vec::new(), false);

@@ -59,7 +59,7 @@ impl AcquisitionConfig {
     pub fn from_rig(rig: &RigConfig, granite: &Granite) -> Self {
         let m = DVec2::splat(BOUNDS_MARGIN);
         Self {
-            sigma: Sigma::Electrode(rig.plant.psd.noise),
+            sigma: Sigma::Electrode(rig.hardware.psd_noise),
             bounds: Some((granite.min - m, granite.max + m)),
             bulbs: MAX_BULBS,
         }

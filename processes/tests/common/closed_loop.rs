@@ -67,7 +67,7 @@ impl Chain {
         Ok(Self {
             acq,
             est: Estimator::from_rig(sc, rig),
-            sup: Supervisor::new(sc, &rig.supervisor, rig.plant.prismatic_s),
+            sup: Supervisor::new(sc, &rig.supervisor, rig.hardware.prismatic_s),
             act: ActuatorStage::new(act, rig.clock, rig.lockstep_timeout_ms),
             last_valves: None,
             last_status: None,

@@ -118,7 +118,42 @@ impl Default for Servo {
     }
 }
 
-/// Plant emulator parameters.
+/// The facility's facts, which the plant emulates and the controllers rely on alike: a
+/// real driver's hardware has them, so the control path reads them here, never from
+/// `[plant]`.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct HardwareConfig {
+    /// Encoder counts per joint revolution. Default 40000.
+    pub encoder_counts: f64,
+    /// Valve opening delay: thrust starts this long after the open command (ms).
+    /// Default 3.
+    pub valve_open_ms: f64,
+    /// Valve closing delay: thrust stops this long after the close command (ms).
+    /// Default 2.
+    pub valve_close_ms: f64,
+    /// Time for a prismatic joint to lower or lift (s). Default 0.3.
+    pub prismatic_s: f64,
+    /// The PSD's electrode noise the acquisition assumes (standard deviation, as a
+    /// fraction of the electrodes' sum). Default 0.0005 (what the plant injects by
+    /// default, `[plant.psd] noise`).
+    pub psd_noise: f64,
+}
+
+impl Default for HardwareConfig {
+    fn default() -> Self {
+        Self {
+            encoder_counts: 40000.0,
+            valve_open_ms: 3.0,
+            valve_close_ms: 2.0,
+            prismatic_s: 0.3,
+            psd_noise: crate::psd::PsdOptics::default().noise,
+        }
+    }
+}
+
+/// Plant emulator parameters: what the emulator alone needs (the facility's facts it
+/// emulates are in [`HardwareConfig`]).
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields, default)]
 pub struct PlantConfig {
@@ -126,21 +161,13 @@ pub struct PlantConfig {
     pub drag: f64,
     /// Tilt of the granite surface `[about x, about y]` (`tilt_deg`). Default 0.
     pub tilt_deg: [f64; 2],
-    /// Valve opening delay (ms). Default 3.
-    pub valve_open_ms: f64,
-    /// Valve closing delay (ms). Default 2.
-    pub valve_close_ms: f64,
     /// Latch capture distance (m). Default 0.004.
     pub latch_tolerance: f64,
     /// Latch capture angle (`latch_angle_deg`). Default 3.
     pub latch_angle_deg: f64,
-    /// Time for a prismatic joint to lower or lift (s). Default 0.3.
-    pub prismatic_s: f64,
-    /// Encoder counts per joint revolution. Default 40000.
-    pub encoder_counts: f64,
     /// Joint servos.
     pub servo: Servo,
-    /// PSD optics and electronics.
+    /// PSD optics and electronics as emulated (the noise it injects among them).
     pub psd: PsdOptics,
     /// The driver's own dead-man: with no valve and servo command for this many ticks in
     /// `realtime`, every valve closes and the joints hold (as a valve driver with a
@@ -153,12 +180,8 @@ impl Default for PlantConfig {
         Self {
             drag: 0.0,
             tilt_deg: [0.0, 0.0],
-            valve_open_ms: 3.0,
-            valve_close_ms: 2.0,
             latch_tolerance: 0.004,
             latch_angle_deg: 3.0,
-            prismatic_s: 0.3,
-            encoder_counts: 40000.0,
             servo: Servo::default(),
             psd: PsdOptics::default(),
             command_timeout_periods: 2,
@@ -577,6 +600,9 @@ pub struct RigConfig {
     /// Plant emulator.
     #[serde(default)]
     pub plant: PlantConfig,
+    /// The facility's facts (`[hardware]`), shared by the plant and the controllers.
+    #[serde(default)]
+    pub hardware: HardwareConfig,
     /// PSD acquisition.
     #[serde(default)]
     pub psd: PsdConfig,
@@ -708,12 +734,14 @@ impl RigConfig {
                 ));
             }
         }
-        nonneg(p.valve_open_ms, "plant.valve_open_ms", &mut out);
-        nonneg(p.valve_close_ms, "plant.valve_close_ms", &mut out);
         pos(p.latch_tolerance, "plant.latch_tolerance", &mut out);
         pos(p.latch_angle_deg, "plant.latch_angle_deg", &mut out);
-        pos(p.prismatic_s, "plant.prismatic_s", &mut out);
-        pos(p.encoder_counts, "plant.encoder_counts", &mut out);
+        let h = &self.hardware;
+        pos(h.encoder_counts, "hardware.encoder_counts", &mut out);
+        nonneg(h.valve_open_ms, "hardware.valve_open_ms", &mut out);
+        nonneg(h.valve_close_ms, "hardware.valve_close_ms", &mut out);
+        pos(h.prismatic_s, "hardware.prismatic_s", &mut out);
+        nonneg(h.psd_noise, "hardware.psd_noise", &mut out);
         if p.command_timeout_periods == 0 {
             out.push("plant.command_timeout_periods: must be >= 1".into());
         }

@@ -195,9 +195,9 @@ impl EstimatorOptions {
     /// The rig's figures: encoder resolution and valve delays of its plant section.
     pub fn from_rig(rig: &RigConfig) -> Self {
         Self {
-            encoder_counts: rig.plant.encoder_counts,
-            valve_open_ms: rig.plant.valve_open_ms,
-            valve_close_ms: rig.plant.valve_close_ms,
+            encoder_counts: rig.hardware.encoder_counts,
+            valve_open_ms: rig.hardware.valve_open_ms,
+            valve_close_ms: rig.hardware.valve_close_ms,
             ..Self::default()
         }
     }
