@@ -763,6 +763,13 @@ fn every_kind_of_config_error_exits_2_naming_the_file_and_the_field() {
     let file = base.dir.join("bad.toml");
     let file_s = file.display().to_string();
     let bad_s = bad_scenario.display().to_string();
+    let bad_ipc = base.dir.join("bad_iceoryx2.toml");
+    std::fs::write(
+        &bad_ipc,
+        "[defaults.publish-subscribe]\nmax-subscribers = \"many\"\n",
+    )
+    .unwrap();
+    let bad_ipc_s = bad_ipc.display().to_string();
     // (kind, text appended to a good rig file or replacing it, what the message names)
     let cases: Vec<(&str, String, Vec<&str>)> = vec![
         (
@@ -832,6 +839,16 @@ fn every_kind_of_config_error_exits_2_naming_the_file_and_the_field() {
                 "/nonexistent/scenario.toml",
             ),
             vec!["/nonexistent/scenario.toml"],
+        ),
+        (
+            "missing iceoryx2 config",
+            format!("iceoryx2 = \"/nonexistent/iceoryx2.toml\"\n{good}"),
+            vec!["/nonexistent/iceoryx2.toml", "cannot read"],
+        ),
+        (
+            "bad iceoryx2 config",
+            format!("iceoryx2 = {bad_ipc_s:?}\n{good}"),
+            vec![&bad_ipc_s, "max-subscribers"],
         ),
     ];
     for (kind, text, want) in &cases {

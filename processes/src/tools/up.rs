@@ -399,8 +399,8 @@ impl Set<'_> {
 pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome)> {
     let (rig, sc) = check(rig_path)?;
     let rig_abs = std::fs::canonicalize(rig_path)?;
-    let cleaned = transport::clean_dead_nodes(&rig.domain)?;
-    let alive = transport::alive_nodes(&rig.domain)?;
+    let cleaned = transport::clean_dead_nodes(&rig.ipc)?;
+    let alive = transport::alive_nodes(&rig.ipc)?;
     let ours: Vec<&String> = alive.iter().filter(|n| n.as_str() != "float-up").collect();
     if !ours.is_empty() {
         bail!("domain {:?} is in use by live nodes {ours:?}: another rig is running (use another domain)", rig.domain);
@@ -428,7 +428,7 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
             String::new()
         }
     ));
-    let node = RigNode::new(&rig.domain, "float-up")?;
+    let node = RigNode::new(&rig.ipc, "float-up")?;
     let boundary = match &rig.boundary {
         Boundary::Plant => Some(("plant", "plant")),
         Boundary::Replay { .. } => Some(("plant", "replay")),
@@ -495,8 +495,8 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
         .collect();
     drop(watch);
     drop(node);
-    let _ = transport::clean_dead_nodes(&rig.domain);
-    transport::remove_domain_management(&rig.domain);
+    let _ = transport::clean_dead_nodes(&rig.ipc);
+    transport::remove_domain_management(&rig.ipc);
     let outcome = result?;
     let summary =
         crate::tools::summary::write(&dir, &sc, &rig, &outcome, wall, &exits, &restarts, &healths)?;

@@ -10,6 +10,7 @@ use std::path::{Path, PathBuf};
 use serde::Deserialize;
 
 use crate::psd::PsdOptics;
+use crate::rig::domain::{rig_defaults, Domain};
 use crate::rig::sys::cpu_list_text;
 
 /// Why a rig file cannot be used.
@@ -82,9 +83,6 @@ fn d_physics() -> f64 {
 }
 fn d_timeout() -> f64 {
     10000.0
-}
-fn d_domain() -> String {
-    "float_".into()
 }
 fn d_scenario() -> PathBuf {
     PathBuf::from("l_assembly.toml")
@@ -576,9 +574,22 @@ pub struct RigConfig {
     /// Scenario file, relative to the rig file. Default `l_assembly.toml`.
     #[serde(default = "d_scenario")]
     pub scenario: PathBuf,
-    /// iceoryx2 domain: the prefix of every shared-memory resource. Default `float_`.
-    #[serde(default = "d_domain")]
+    /// iceoryx2 config file, relative to the rig file: the domain's prefix and the
+    /// services' limits, the file iceoryx2's own tools (`iox2`) read as
+    /// `config/iceoryx2.toml`. Default: `iceoryx2.toml` beside the rig file when there is
+    /// one, else the rig's own limits ([`rig_defaults`]) in the domain `float_`.
+    /// After [`RigConfig::load`], the file used (`None`: none).
+    #[serde(default)]
+    pub iceoryx2: Option<PathBuf>,
+    /// iceoryx2 domain: the prefix of every shared-memory resource, instead of the
+    /// iceoryx2 config's (tests give each rig its own). Default: the iceoryx2 config's
+    /// prefix. After [`RigConfig::load`], the domain's name.
+    #[serde(default)]
     pub domain: String,
+    /// The iceoryx2 domain every node of the rig is built in (set by [`RigConfig::load`];
+    /// a rig parsed otherwise is in [`Domain::default`]).
+    #[serde(skip)]
+    pub ipc: Domain,
     /// Clock mode. Default `lockstep`.
     #[serde(default)]
     pub clock: Clock,
@@ -646,10 +657,41 @@ impl RigConfig {
             msg: crate::tomlpath::describe(&text, &e),
         })?;
         cfg.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        let base = cfg.read_iceoryx2_config()?;
+        if cfg.domain.is_empty() {
+            cfg.domain = base.global.prefix.to_string();
+        }
         let problems = cfg.validate();
         if !problems.is_empty() {
             return Err(ConfigError::Invalid { file, problems });
         }
+        cfg.ipc = Domain::new(base, &cfg.domain).map_err(|e| ConfigError::Invalid {
+            file,
+            problems: vec![format!("domain: {e}")],
+        })?;
+        Ok(cfg)
+    }
+
+    /// Reads the iceoryx2 config file the rig names, or the one beside it (then recorded
+    /// in `iceoryx2`), or gives the rig's own defaults.
+    fn read_iceoryx2_config(&mut self) -> Result<iceoryx2::config::Config, ConfigError> {
+        let path = match &self.iceoryx2 {
+            Some(p) => self.resolve(p),
+            None => {
+                let beside = self.base_dir.join("iceoryx2.toml");
+                if !beside.is_file() {
+                    return Ok(rig_defaults());
+                }
+                beside
+            }
+        };
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(&path).map_err(|source| ConfigError::Read {
+            file: file.clone(),
+            source,
+        })?;
+        let cfg = Domain::parse_config(&text).map_err(|msg| ConfigError::Parse { file, msg })?;
+        self.iceoryx2 = Some(path);
         Ok(cfg)
     }
 
@@ -713,16 +755,14 @@ impl RigConfig {
                 ));
             }
         }
-        if self.domain.is_empty()
-            || self.domain.len() > 32
-            || !self
-                .domain
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-')
-        {
+        // Empty before `load`: the iceoryx2 file's prefix then, which iceoryx2 checks.
+        let d = &self.domain;
+        let bad_char = !d
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '_' || c == '-');
+        if d.len() > 32 || bad_char {
             out.push(format!(
-                "domain: 1-32 characters of [A-Za-z0-9_-] (got {:?})",
-                self.domain
+                "domain: 1-32 characters of [A-Za-z0-9_-] (got {d:?})"
             ));
         }
         let p = &self.plant;

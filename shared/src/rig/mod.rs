@@ -6,6 +6,7 @@
 //! The physics modules of this crate never import anything from here.
 
 pub mod config;
+pub mod domain;
 pub mod hardware;
 pub mod runner;
 pub mod sys;

@@ -155,7 +155,7 @@ impl<X: Args> Process<X> {
         if timing.fifo_priority > 0 {
             sys::set_fifo(timing.fifo_priority)?;
         }
-        let node = RigNode::new(&rig.domain, name)?.with_wait(timing.wait, timing.hybrid_spin());
+        let node = RigNode::new(&rig.ipc, name)?.with_wait(timing.wait, timing.hybrid_spin());
         let health_pub = node.publisher(&topics::health(name))?;
         let timing = match timing.record {
             true => Some(node.publisher(&topics::timing(name))?),

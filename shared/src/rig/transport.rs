@@ -14,7 +14,6 @@
 
 use std::time::{Duration, Instant};
 
-use iceoryx2::config::Config;
 use iceoryx2::node::NodeState;
 use iceoryx2::port::listener::Listener;
 use iceoryx2::port::notifier::Notifier;
@@ -23,6 +22,7 @@ use iceoryx2::port::subscriber::Subscriber;
 use iceoryx2::prelude::*;
 
 use crate::rig::config::WaitMode;
+pub use crate::rig::domain::{rig_defaults, Domain};
 use crate::rig::sys::termination_requested;
 use crate::wire::Topic;
 
@@ -41,14 +41,6 @@ fn err(what: impl Into<String>, e: impl std::fmt::Debug) -> IpcError {
         what: what.into(),
         msg: format!("{e:?}"),
     }
-}
-
-/// The iceoryx2 config of a domain: the prefix separates rigs and tests.
-pub fn domain_config(domain: &str) -> Result<Config, IpcError> {
-    let mut cfg = Config::default();
-    cfg.global.prefix =
-        FileName::new(domain.as_bytes()).map_err(|e| err(format!("domain {domain:?}"), e))?;
-    Ok(cfg)
 }
 
 /// A payload the transport can carry.
@@ -85,17 +77,17 @@ fn qos(service: &str) -> (usize, usize) {
 }
 
 impl RigNode {
-    /// Creates the node `name` in `domain`. Signals are left to the process.
-    pub fn new(domain: &str, name: &str) -> Result<Self, IpcError> {
-        set_log_level(LogLevel::Warn);
-        let cfg = domain_config(domain)?;
+    /// Creates the node `name` in `domain`. Signals are left to the process. iceoryx2's
+    /// log level is `IOX2_LOG_LEVEL` if set, else warnings.
+    pub fn new(domain: &Domain, name: &str) -> Result<Self, IpcError> {
+        set_log_level_from_env_or(LogLevel::Warn);
         let node_name = NodeName::new(name).map_err(|e| err(format!("node name {name:?}"), e))?;
         let node = NodeBuilder::new()
             .name(&node_name)
-            .config(&cfg)
+            .config(domain.config())
             .signal_handling_mode(SignalHandlingMode::Disabled)
             .create::<ipc::Service>()
-            .map_err(|e| err(format!("create node {name} in domain {domain}"), e))?;
+            .map_err(|e| err(format!("create node {name} in domain {}", domain.name()), e))?;
         Ok(Self {
             node,
             wait: WaitMode::Event,
@@ -119,8 +111,6 @@ impl RigNode {
         self.node
             .service_builder(&sn)
             .event()
-            .max_listeners(16)
-            .max_notifiers(16)
             .open_or_create()
             .map_err(|e| err(format!("open event service {name}"), e))
     }
@@ -139,9 +129,9 @@ impl RigNode {
             .publish_subscribe::<T>()
             .history_size(history)
             .subscriber_max_buffer_size(buffer)
+            // Not left to the config file: a full subscriber must lose its oldest sample,
+            // never block the publisher (the plant's tick).
             .enable_safe_overflow(true)
-            .max_publishers(4)
-            .max_subscribers(16)
             .open_or_create()
             .map_err(|e| err(format!("open service {service}"), e))
     }
@@ -365,10 +355,9 @@ impl<T: Payload> Sub<T> {
 
 /// Removes the stale resources of dead nodes in `domain`; returns how many nodes were
 /// cleaned.
-pub fn clean_dead_nodes(domain: &str) -> Result<usize, IpcError> {
-    let cfg = domain_config(domain)?;
+pub fn clean_dead_nodes(domain: &Domain) -> Result<usize, IpcError> {
     let mut n = 0;
-    Node::<ipc::Service>::list(&cfg, |state| {
+    Node::<ipc::Service>::list(domain.config(), |state| {
         if let NodeState::<ipc::Service>::Dead(view) = state {
             if view.try_remove_stale_resources().is_ok() {
                 n += 1;
@@ -376,15 +365,14 @@ pub fn clean_dead_nodes(domain: &str) -> Result<usize, IpcError> {
         }
         CallbackProgression::Continue
     })
-    .map_err(|e| err(format!("list nodes of domain {domain}"), e))?;
+    .map_err(|e| err(format!("list nodes of domain {}", domain.name()), e))?;
     Ok(n)
 }
 
 /// Names of the live nodes of `domain`.
-pub fn alive_nodes(domain: &str) -> Result<Vec<String>, IpcError> {
-    let cfg = domain_config(domain)?;
+pub fn alive_nodes(domain: &Domain) -> Result<Vec<String>, IpcError> {
     let mut v = Vec::new();
-    Node::<ipc::Service>::list(&cfg, |state| {
+    Node::<ipc::Service>::list(domain.config(), |state| {
         if let NodeState::<ipc::Service>::Alive(view) = state {
             if let Some(d) = iceoryx2::node::NodeView::details(&view) {
                 v.push(d.name().to_string());
@@ -392,22 +380,23 @@ pub fn alive_nodes(domain: &str) -> Result<Vec<String>, IpcError> {
         }
         CallbackProgression::Continue
     })
-    .map_err(|e| err(format!("list nodes of domain {domain}"), e))?;
+    .map_err(|e| err(format!("list nodes of domain {}", domain.name()), e))?;
     Ok(v)
 }
 
 /// Once no node of the domain is left, removes the small global management segment that
 /// iceoryx2 keeps per domain, so runs in many domains (tests) do not pile them up.
-pub fn remove_domain_management(domain: &str) {
+pub fn remove_domain_management(domain: &Domain) {
     if !alive_nodes(domain).is_ok_and(|v| v.is_empty()) {
         return;
     }
+    let domain = domain.name();
     if let Ok(dir) = std::fs::read_dir("/dev/shm") {
         for e in dir.flatten() {
             let name = e.file_name().to_string_lossy().into_owned();
             // `<domain><40 hex digits of the config hash>_..global_mgmt`: not another domain
             // that merely starts with this one's name.
-            let ours = name.strip_prefix(domain).is_some_and(|rest| {
+            let ours = name.strip_prefix(domain.as_str()).is_some_and(|rest| {
                 rest.len() > 40
                     && rest.as_bytes()[..40].iter().all(u8::is_ascii_hexdigit)
                     && !rest.as_bytes()[40].is_ascii_hexdigit()

@@ -180,6 +180,12 @@ fn baseline(
         ]
         .iter()
         .map(|s| s.to_string())
+        .chain(
+            pr.rig
+                .iceoryx2
+                .iter()
+                .flat_map(|f| ["--iceoryx2".to_string(), f.display().to_string()]),
+        )
         .collect()
     };
     let rlog = dir.join(format!("{name}_recv.log"));
@@ -212,7 +218,7 @@ fn baseline(
     drop(send);
     drop(recv);
     if transport == "iox" {
-        let _ = transport::clean_dead_nodes(&pr.rig.domain);
+        let _ = transport::clean_dead_nodes(&pr.rig.ipc);
     }
     let _ = std::fs::remove_file(&socket);
     r?;

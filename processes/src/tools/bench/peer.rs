@@ -21,6 +21,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
+use anyhow::Context;
+use float_shared::rig::domain::{rig_defaults, Domain};
 use float_shared::rig::sys;
 use float_shared::rig::transport::RigNode;
 use float_shared::rig::WaitMode;
@@ -52,6 +54,9 @@ pub struct Args {
     /// The iceoryx2 domain.
     #[arg(long, default_value = "float_")]
     domain: String,
+    /// The rig's iceoryx2 config file (none: the rig's own defaults).
+    #[arg(long)]
+    iceoryx2: Option<PathBuf>,
     /// The Unix socket's path.
     #[arg(long, default_value_os_t = std::env::temp_dir().join("float-bench.sock"))]
     socket: PathBuf,
@@ -104,6 +109,20 @@ fn cpu(s: &str) -> Result<Cpu, String> {
 impl Args {
     fn spin(&self) -> Duration {
         Duration::from_secs_f64(self.spin_us.max(0.0) * 1e-6)
+    }
+
+    /// The rig's domain: its iceoryx2 config file (or the rig's own defaults) with the
+    /// bench's prefix.
+    fn ipc_domain(&self) -> anyhow::Result<Domain> {
+        let base = match &self.iceoryx2 {
+            Some(p) => {
+                let text = std::fs::read_to_string(p)
+                    .with_context(|| format!("reading {}", p.display()))?;
+                Domain::parse_config(&text).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?
+            }
+            None => rig_defaults(),
+        };
+        Ok(Domain::new(base, &self.domain)?)
     }
 }
 
@@ -164,7 +183,7 @@ fn pace(a: &Args, mut send: impl FnMut(u64, u64) -> anyhow::Result<()>) -> anyho
 }
 
 fn send_iox(a: &Args) -> anyhow::Result<()> {
-    let node = RigNode::new(&a.domain, "bench-send")?.with_wait(a.wait, a.spin());
+    let node = RigNode::new(&a.ipc_domain()?, "bench-send")?.with_wait(a.wait, a.spin());
     let p = node.publisher(&SERVICE)?;
     pace(a, |k, now| {
         let mut m = Estimate::default();
@@ -222,7 +241,7 @@ fn give_up(a: &Args) -> Instant {
 }
 
 fn recv_iox(a: &Args) -> anyhow::Result<()> {
-    let node = RigNode::new(&a.domain, "bench-recv")?.with_wait(a.wait, a.spin());
+    let node = RigNode::new(&a.ipc_domain()?, "bench-recv")?.with_wait(a.wait, a.spin());
     let s = node.subscriber(&SERVICE)?;
     let mut rec = Record::new(a);
     ready(a)?;

@@ -56,8 +56,9 @@ pub fn prepare(opts: &BenchOptions) -> Result<Prepared, String> {
     lockstep.insert("clock".into(), toml::Value::String("lockstep".into()));
     lockstep.insert("timing".into(), timing(false));
     // Both must be valid rig files: check them as the processes will.
-    let rt = check_derived(opts, &file, &realtime, "bench")?;
+    let mut rt = check_derived(opts, &file, &realtime, "bench")?;
     check_derived(opts, &file, &lockstep, "lockstep")?;
+    rt.ipc = rig.ipc.clone();
     let allowed = sys::allowed_cpus();
     let cpus = rt.timing.placement.resolve(&allowed).map_err(|e| e.0)?;
     Ok(Prepared {
@@ -135,6 +136,12 @@ fn base_table(opts: &BenchOptions, rig: &RigConfig, file: &str) -> Result<toml::
         "scenario".into(),
         toml::Value::String(abs_string(&rig.resolve(&rig.scenario))),
     );
+    // The domain as resolved (the iceoryx2 file's prefix when the rig names none), and
+    // the iceoryx2 file the rig found beside it, which the derived files are not.
+    base.insert("domain".into(), toml::Value::String(rig.domain.clone()));
+    if let Some(f) = &rig.iceoryx2 {
+        base.insert("iceoryx2".into(), toml::Value::String(abs_string(f)));
+    }
     let psd = base
         .entry("psd")
         .or_insert_with(|| toml::Value::Table(toml::Table::new()));
