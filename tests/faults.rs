@@ -749,6 +749,24 @@ fn rejected(rig: &Path, dir: &Path, want: &[&str]) -> String {
     unreachable!()
 }
 
+/// The default process set as a `[[process]]` list, with `boundary` (a program of the
+/// rig's own, or "" for none) as the plant.
+fn own_process_list(boundary: &str) -> String {
+    let mut s = String::new();
+    for r in ["recorder", "actuator", "supervisor", "estimator", "psd"] {
+        s += &format!(
+            "[[process]]\nname = \"{r}\"\ncommand = \"{r}\"\nrole = \"{r}\"\n\
+             ready = \"float/{r}/health\"\n"
+        );
+    }
+    if !boundary.is_empty() {
+        s += &format!(
+            "[[process]]\nname = \"plant\"\ncommand = \"{boundary}\"\nrole = \"boundary\"\n"
+        );
+    }
+    s
+}
+
 #[test]
 fn every_kind_of_config_error_exits_2_naming_the_file_and_the_field() {
     let base = lockstep_rig("config", "");
@@ -770,6 +788,8 @@ fn every_kind_of_config_error_exits_2_naming_the_file_and_the_field() {
     )
     .unwrap();
     let bad_ipc_s = bad_ipc.display().to_string();
+    // The default set written out as a list, then one entry more.
+    let listed = |extra: &str| format!("{good}\n{}{extra}", own_process_list("plant"));
     // (kind, text appended to a good rig file or replacing it, what the message names)
     let cases: Vec<(&str, String, Vec<&str>)> = vec![
         (
@@ -839,6 +859,42 @@ fn every_kind_of_config_error_exits_2_naming_the_file_and_the_field() {
                 "/nonexistent/scenario.toml",
             ),
             vec!["/nonexistent/scenario.toml"],
+        ),
+        (
+            "duplicate process",
+            listed("[[process]]\nname = \"psd\"\ncommand = \"psd\"\nrole = \"observer\"\n"),
+            vec![&file_s, "process[6].name:", "also the name of process[4]"],
+        ),
+        (
+            "unknown role",
+            listed("[[process]]\nname = \"v\"\ncommand = \"v\"\nrole = \"logger\"\n"),
+            vec![&file_s, "process[6].role", "logger"],
+        ),
+        (
+            "missing command",
+            listed("[[process]]\nname = \"v\"\nrole = \"observer\"\n"),
+            vec![&file_s, "process[6].command: missing"],
+        ),
+        (
+            "driver not found",
+            listed("[[process]]\nname = \"v\"\ncommand = \"./nope.sh\"\nrole = \"observer\"\n"),
+            vec![&file_s, "process[6].command", "nope.sh not found"],
+        ),
+        (
+            "readiness nobody publishes",
+            listed(
+                "[[process]]\nname = \"v\"\ncommand = \"v\"\nrole = \"observer\"\n\
+                 ready = \"float/v/health\"\n",
+            ),
+            vec![&file_s, "process[6].ready:", "float/v/health"],
+        ),
+        (
+            "start order cycle",
+            listed(
+                "[[process]]\nname = \"a\"\ncommand = \"a\"\nrole = \"observer\"\nafter = [\"b\"]\n\
+                 [[process]]\nname = \"b\"\ncommand = \"b\"\nrole = \"observer\"\nafter = [\"a\"]\n",
+            ),
+            vec![&file_s, "process[6].after:", "cycle: a -> b -> a"],
         ),
         (
             "missing iceoryx2 config",
@@ -1099,4 +1155,87 @@ fn kill_9_in_realtime_of_the_actuator() {
 #[test]
 fn kill_9_in_realtime_of_the_estimator() {
     println!("{}", realtime_kill_case("estimator"));
+}
+
+#[test]
+fn a_drivers_death_is_noticed_named_shown_and_handled_by_its_policy() {
+    // A driver of the user's (a shell script, standing for any language) behind an
+    // external boundary, in a `[[process]]` list with the rig's own processes: it logs
+    // its arguments, then dies with exit code 3 after half a second.
+    for policy in ["stop", "restart"] {
+        let tag = format!("driver-{policy}");
+        let extra = format!(
+            "[boundary]\nsource = \"external\"\n{}\
+             [[process]]\nname = \"valves\"\ncommand = \"./driver.sh\"\nargs = [\"{{run_dir}}\"]\n\
+             role = \"boundary\"\npolicy = \"{policy}\"\n",
+            own_process_list("")
+        );
+        let rig = lockstep_rig(&tag, &extra);
+        let script = rig.dir.join("driver.sh");
+        std::fs::write(
+            &script,
+            "#!/bin/sh\necho \"valve driver: started $*\"\nsleep 0.5\n\
+             echo \"valve driver: lost the valve board\" >&2\nexit 3\n",
+        )
+        .unwrap();
+        let mut perm = std::fs::metadata(&script).unwrap().permissions();
+        std::os::unix::fs::PermissionsExt::set_mode(&mut perm, 0o755);
+        std::fs::set_permissions(&script, perm).unwrap();
+
+        let (dir, out) = rig.up("a");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{err}");
+        assert!(err.contains("valves died (exit code 3)"), "{err}");
+        assert!(
+            err.contains("valves| valve driver: lost the valve board"),
+            "the end of its log is shown: {err}"
+        );
+        let s = summary(&dir);
+        assert_eq!(s["outcome"].as_str(), Some("died"));
+        assert!(
+            s["detail"]
+                .as_str()
+                .is_some_and(|d| d.starts_with("valves: exit code 3")),
+            "{s:?}"
+        );
+        let order: Vec<&str> = s["processes"]["stop_order"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter_map(|v| v.as_str())
+            .collect();
+        assert_eq!(
+            order,
+            [
+                "supervisor",
+                "estimator",
+                "psd",
+                "actuator",
+                "valves",
+                "recorder"
+            ],
+            "stopped in order, the driver after the actuation and before the recorder"
+        );
+        let log = std::fs::read_to_string(dir.join("valves.log")).unwrap();
+        let starts: Vec<&str> = log.lines().filter(|l| l.contains("started")).collect();
+        assert!(starts[0].ends_with(&dir.display().to_string()), "{log}");
+        let restarts = f(&s, &["restarts", "count"]);
+        match policy {
+            "stop" => {
+                assert_eq!(starts.len(), 1, "{log}");
+                assert_eq!(restarts, 0.0);
+            }
+            _ => {
+                // Restarted with `--restarted` until the limit of ten, then the run stops.
+                assert_eq!(starts.len(), 11, "{log}");
+                assert!(starts[1..].iter().all(|l| l.ends_with("--restarted")));
+                assert_eq!(restarts, 10.0);
+            }
+        }
+        println!(
+            "driver with policy {policy}: {} start(s), outcome {}",
+            starts.len(),
+            s["detail"]
+        );
+    }
 }

@@ -1,9 +1,10 @@
-//! `float up`: starts the process set, shows progress, stops it cleanly, writes the run
-//! folder and its summary.
+//! `float up`: starts the process set (the rig file's `[[process]]` list, or the default
+//! set), shows progress, stops it cleanly, writes the run folder and its summary.
 //!
-//! Order of start: the consumers first (actuator, supervisor, estimator, PSD
-//! acquisition), each until it reports ready on its health, then the hardware boundary
-//! (plant or replay), so no sample is published before its subscribers exist. Order of
+//! Order of start (the default set's; a list gives its own): the recorder and the
+//! consumers first (actuator, supervisor, estimator, PSD acquisition), each until it
+//! reports ready on its health, then the hardware boundary (plant, replay or the user's
+//! drivers), so no sample is published before its subscribers exist. Order of
 //! stop: the supervisor first (its last command ends the stream: the actuator holds safe
 //! at once, and `float up` waits until it reports safe while the hardware still ticks),
 //! then the estimator and the PSD acquisition, then the actuator (its last output: valves
@@ -19,6 +20,7 @@ use std::time::{Duration, Instant};
 use crate::say;
 use anyhow::{bail, Context};
 use float_shared::records::folder;
+use float_shared::rig::processes::{self, ProcessEntry, Role};
 use float_shared::rig::sys::{self, Signal};
 use float_shared::rig::transport::{self, RigNode, Sub};
 use float_shared::rig::{Boundary, Policy, RigConfig};
@@ -53,13 +55,15 @@ impl Default for UpOptions {
 
 pub use crate::tools::summary::Outcome;
 
-/// The processes of the set, in start order (the boundary last): the recorder first, so
-/// it records from the first sample; the actuation before what commands it.
-const CONSUMERS: [&str; 5] = ["recorder", "actuator", "supervisor", "estimator", "psd"];
-
 struct Proc {
-    name: String,
+    entry: ProcessEntry,
     child: Child,
+}
+
+impl Proc {
+    fn name(&self) -> &str {
+        &self.entry.name
+    }
 }
 
 fn bin_dir() -> anyhow::Result<PathBuf> {
@@ -67,16 +71,50 @@ fn bin_dir() -> anyhow::Result<PathBuf> {
     Ok(exe.parent().map(Path::to_path_buf).unwrap_or_default())
 }
 
-fn spawn(name: &str, bin: &str, rig: &Path, dir: &Path, restarted: bool) -> anyhow::Result<Proc> {
-    let path = bin_dir()?.join(bin);
-    if !path.exists() {
+/// The program of `entry`: a path (relative to the rig file), the rig's own binary beside
+/// `float`, or a command found on `PATH`.
+fn program(entry: &ProcessEntry, rig: &RigConfig) -> anyhow::Result<PathBuf> {
+    let c = entry.command.as_str();
+    if c.contains('/') {
+        let p = rig.resolve(Path::new(c));
+        if !p.is_file() {
+            bail!("process {:?}: {} not found", entry.name, p.display());
+        }
+        return Ok(p);
+    }
+    let own = bin_dir()?.join(c);
+    if own.exists() {
+        return Ok(own);
+    }
+    if entry.health_name().is_some() {
         bail!(
             "{} not found beside float (build the workspace: cargo build --release)",
-            path.display()
+            own.display()
         );
     }
+    std::env::var_os("PATH")
+        .iter()
+        .flat_map(std::env::split_paths)
+        .map(|d| d.join(c))
+        .find(|p| p.is_file())
+        .ok_or_else(|| {
+            anyhow::anyhow!(
+                "process {:?}: {c:?} is not beside float nor on PATH",
+                entry.name
+            )
+        })
+}
+
+fn spawn(
+    entry: &ProcessEntry,
+    rig: &RigConfig,
+    rig_abs: &Path,
+    dir: &Path,
+    restarted: bool,
+) -> anyhow::Result<Proc> {
+    let path = program(entry, rig)?;
     // A restarted process appends to its log; a first start begins it.
-    let path_log = dir.join(format!("{name}.log"));
+    let path_log = dir.join(format!("{}.log", entry.name));
     let log = std::fs::OpenOptions::new()
         .create(true)
         .write(true)
@@ -85,7 +123,7 @@ fn spawn(name: &str, bin: &str, rig: &Path, dir: &Path, restarted: bool) -> anyh
         .open(&path_log)?;
     let err = log.try_clone()?;
     let mut cmd = Command::new(&path);
-    cmd.arg("--rig").arg(rig).arg("--run-dir").arg(dir);
+    cmd.args(entry.expand_args(&rig_abs.to_string_lossy(), &dir.to_string_lossy()));
     // Its own process group: a Ctrl-C at the terminal reaches float up only, which then
     // stops the processes in order (the actuation last).
     std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
@@ -99,9 +137,20 @@ fn spawn(name: &str, bin: &str, rig: &Path, dir: &Path, restarted: bool) -> anyh
         .spawn()
         .with_context(|| format!("starting {}", path.display()))?;
     Ok(Proc {
-        name: name.to_string(),
+        entry: entry.clone(),
         child,
     })
+}
+
+/// The last `n` lines of a process's log, indented, for the message of its death.
+fn log_tail(dir: &Path, name: &str, n: usize) -> String {
+    let text = std::fs::read(dir.join(format!("{name}.log"))).unwrap_or_default();
+    let text = String::from_utf8_lossy(&text);
+    let lines: Vec<&str> = text.lines().collect();
+    lines[lines.len().saturating_sub(n)..]
+        .iter()
+        .map(|l| format!("  {name}| {}\n", l.chars().take(300).collect::<String>()))
+        .collect()
 }
 
 fn describe(st: ExitStatus) -> String {
@@ -172,6 +221,15 @@ pub fn check(rig_path: &Path) -> Result<(RigConfig, Scenario), CheckError> {
         let p = rig.resolve(log);
         float_shared::boundary::read(&p)
             .map_err(|e| other(format!("boundary.log: {}: {e}", p.display())))?;
+    }
+    for (i, e) in rig.process_list().iter().enumerate() {
+        program(e, &rig).map_err(|e| {
+            other(if rig.process.is_empty() {
+                e.to_string()
+            } else {
+                format!("process[{i}].command: {e}")
+            })
+        })?;
     }
     if sc.model.workpieces.len() > wire::MAX_PARTS {
         return Err(other(format!(
@@ -247,6 +305,7 @@ impl Watch {
 /// The process set while it runs: its children, what it watches of them, its restarts.
 struct Set<'a> {
     rig: &'a RigConfig,
+    list: Vec<ProcessEntry>,
     rig_abs: PathBuf,
     dir: PathBuf,
     watch: Watch,
@@ -255,19 +314,23 @@ struct Set<'a> {
 }
 
 impl Set<'_> {
-    /// Starts the consumers in order, each once the one before reported ready, then the
-    /// boundary (`(name, binary)`, none for external drivers). A process that died while
-    /// starting is the outcome.
-    fn start_all(&mut self, boundary: Option<(&str, &str)>) -> anyhow::Result<Option<Outcome>> {
-        for n in CONSUMERS {
+    /// Starts the list in its start order, each once the one before reported ready when
+    /// it has a readiness service. A process that died while starting is the outcome.
+    fn start_all(&mut self) -> anyhow::Result<Option<Outcome>> {
+        let order = processes::start_order(&self.list).map_err(anyhow::Error::msg)?;
+        for i in order {
+            let entry = self.list[i].clone();
             self.procs
-                .push(spawn(n, n, &self.rig_abs, &self.dir, false)?);
+                .push(spawn(&entry, self.rig, &self.rig_abs, &self.dir, false)?);
+            let Some(ready) = entry.ready_name() else {
+                continue;
+            };
             let t = Instant::now();
             loop {
                 self.watch.poll()?;
                 if self
                     .watch
-                    .health(n)
+                    .health(ready)
                     .is_some_and(|h| h.state >= HealthState::Ready.into())
                 {
                     break;
@@ -277,20 +340,20 @@ impl Set<'_> {
                     .last_mut()
                     .and_then(|p| p.child.try_wait().ok().flatten())
                 {
-                    return Ok(Some(Outcome::Died(n.into(), describe(st))));
+                    eprint!("{}", log_tail(&self.dir, &entry.name, 5));
+                    return Ok(Some(Outcome::Died(entry.name, describe(st))));
                 }
                 if t.elapsed() > Duration::from_secs(20) {
                     bail!(
-                        "{n} did not report ready within 20 s (see {}/{n}.log)",
-                        self.dir.display()
+                        "{} did not report ready on {} within 20 s (see {}/{}.log)",
+                        entry.name,
+                        entry.ready,
+                        self.dir.display(),
+                        entry.name
                     );
                 }
                 std::thread::sleep(Duration::from_millis(5));
             }
-        }
-        if let Some((name, bin)) = boundary {
-            self.procs
-                .push(spawn(name, bin, &self.rig_abs, &self.dir, false)?);
         }
         Ok(None)
     }
@@ -299,31 +362,27 @@ impl Set<'_> {
     /// process that reported its failure, or one whose policy is to stop, ends the run;
     /// one whose policy is restart is started again (ten restarts at most).
     fn check_children(&mut self, say: &dyn Fn(&str)) -> anyhow::Result<Option<Outcome>> {
-        let rig = self.rig;
         for p in self.procs.iter_mut() {
             let Ok(Some(st)) = p.child.try_wait() else {
                 continue;
             };
-            let name = p.name.clone();
+            let name = p.name().to_string();
             let how = describe(st);
-            if name == "plant" && st.success() && matches!(rig.boundary, Boundary::Replay { .. }) {
+            let replay = p.entry.role == Role::Boundary
+                && p.entry.command.rsplit('/').next() == Some("replay");
+            if replay && st.success() {
                 say("replay source reached the end of its log");
                 return Ok(Some(Outcome::Done));
             }
-            let policy = match name.as_str() {
-                "recorder" => rig.processes.recorder.policy,
-                "plant" => rig.processes.plant.policy,
-                "psd" => rig.processes.psd.policy,
-                "estimator" => rig.processes.estimator.policy,
-                "supervisor" => rig.processes.supervisor.policy,
-                _ => rig.processes.actuator.policy,
-            };
-            eprintln!("float up: {name} died ({how})");
+            let policy = p.entry.policy;
+            eprintln!("float up: {name} died ({how}); the end of its log:");
+            eprint!("{}", log_tail(&self.dir, &name, 5));
             // A process that reported its failure (the recorder's full disk, ...) would
             // fail again: the run stops, with its reason.
-            let failed = self
-                .watch
-                .health(&name)
+            let failed = p
+                .entry
+                .health_name()
+                .and_then(|h| self.watch.health(h))
                 .filter(|h| h.health_state() == Ok(HealthState::Failed))
                 .map(|h| wire::msg(&h.msg));
             if let Some(why) = failed {
@@ -332,7 +391,7 @@ impl Set<'_> {
             if policy == Policy::Restart && self.restarts.len() < 10 {
                 self.restarts.push((name.clone(), how));
                 eprintln!("float up: restarting {name}");
-                *p = spawn(&name, &name, &self.rig_abs, &self.dir, true)?;
+                *p = spawn(&p.entry, self.rig, &self.rig_abs, &self.dir, true)?;
             } else {
                 return Ok(Some(Outcome::Died(name, how)));
             }
@@ -375,19 +434,14 @@ impl Set<'_> {
     /// before, given time to drain and complete `run.mcap`). Returns how each ended.
     fn stop_all(&mut self) -> Vec<(String, String)> {
         let mut exits = Vec::new();
-        for name in [
-            "supervisor",
-            "estimator",
-            "psd",
-            "actuator",
-            "plant",
-            "recorder",
-        ] {
-            if let Some(p) = self.procs.iter_mut().find(|p| p.name == name) {
-                let grace = Duration::from_secs(if name == "recorder" { 20 } else { 3 });
-                exits.push((name.to_string(), stop(p, grace)));
+        for i in processes::stop_order(&self.list) {
+            let entry = &self.list[i];
+            if let Some(p) = self.procs.iter_mut().find(|p| p.entry.name == entry.name) {
+                let long = entry.role == Role::Recorder;
+                let grace = Duration::from_secs(if long { 20 } else { 3 });
+                exits.push((entry.name.clone(), stop(p, grace)));
             }
-            if name == "supervisor" {
+            if entry.role == Role::Supervisor {
                 wait_until_safe(&mut self.watch, &mut self.procs, Duration::from_secs(1));
             }
         }
@@ -429,16 +483,15 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
         }
     ));
     let node = RigNode::new(&rig.ipc, "float-up")?;
-    let boundary = match &rig.boundary {
-        Boundary::Plant => Some(("plant", "plant")),
-        Boundary::Replay { .. } => Some(("plant", "replay")),
-        Boundary::External => None,
-    };
-    let names = CONSUMERS.iter().copied().chain(boundary.map(|b| b.0));
-    let watch = Watch::new(&node, names)?;
+    let list = rig.process_list();
+    let mut names: Vec<&str> = list.iter().filter_map(ProcessEntry::health_name).collect();
+    names.sort_unstable();
+    names.dedup();
+    let watch = Watch::new(&node, names.into_iter())?;
     let started = Instant::now();
     let mut set = Set {
         rig: &rig,
+        list,
         rig_abs,
         dir: dir.clone(),
         watch,
@@ -446,7 +499,7 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
         restarts: Vec::new(),
     };
     let result = (|| -> anyhow::Result<Outcome> {
-        if let Some(died) = set.start_all(boundary)? {
+        if let Some(died) = set.start_all()? {
             return Ok(died);
         }
         say(&format!(
@@ -511,14 +564,14 @@ fn wait_until_safe(watch: &mut Watch, procs: &mut [Proc], limit: Duration) {
     let t = Instant::now();
     while t.elapsed() < limit {
         let _ = watch.poll();
-        let alive = |procs: &mut [Proc], n: &str| {
+        let alive = |procs: &mut [Proc], health: &str| {
             procs
                 .iter_mut()
-                .find(|p| p.name == n)
+                .find(|p| p.entry.health_name() == Some(health))
                 .is_some_and(|p| matches!(p.child.try_wait(), Ok(None)))
         };
-        // With external drivers there is no plant process: the hardware is assumed on.
-        let has_plant = procs.iter().any(|p| p.name == "plant");
+        // With drivers of the user's there is no plant process: the hardware is assumed on.
+        let has_plant = procs.iter().any(|p| p.entry.health_name() == Some("plant"));
         let ticking = !has_plant
             || (alive(procs, "plant")
                 && watch

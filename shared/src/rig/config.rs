@@ -11,6 +11,7 @@ use serde::Deserialize;
 
 use crate::psd::PsdOptics;
 use crate::rig::domain::{rig_defaults, Domain};
+use crate::rig::processes::{self, ProcessEntry, Role};
 use crate::rig::sys::cpu_list_text;
 
 /// Why a rig file cannot be used.
@@ -71,7 +72,8 @@ pub enum Boundary {
         /// The log (`boundary.bin` of a run folder).
         log: PathBuf,
     },
-    /// Real drivers, started by the user outside `float up`: nothing is started.
+    /// Real drivers: the `boundary` entries of the `[[process]]` list, started and
+    /// supervised like the rest (none in the default set: drivers started by hand).
     External,
 }
 
@@ -626,9 +628,13 @@ pub struct RigConfig {
     /// Actuator.
     #[serde(default)]
     pub actuator: ActuatorConfig,
-    /// Launch settings.
+    /// Restart policies of the default process set (without a `[[process]]` list).
     #[serde(default)]
     pub processes: Processes,
+    /// The process list (`[[process]]`), which replaces the default set whole; empty:
+    /// the default set ([`RigConfig::process_list`]).
+    #[serde(default)]
+    pub process: Vec<ProcessEntry>,
     /// The recorder's settings.
     #[serde(default)]
     pub recorder: RecorderConfig,
@@ -701,6 +707,47 @@ impl RigConfig {
             p.to_path_buf()
         } else {
             self.base_dir.join(p)
+        }
+    }
+
+    /// What `float up` starts: the `[[process]]` list, or the default set for the
+    /// `[boundary]` source with the `[processes]` policies.
+    pub fn process_list(&self) -> Vec<ProcessEntry> {
+        if self.process.is_empty() {
+            processes::default_list(&self.boundary, &self.processes)
+        } else {
+            self.process.clone()
+        }
+    }
+
+    /// The problems of an explicit `[[process]]` list, with the rig's other sections.
+    fn validate_process_list(&self, out: &mut Vec<String>) {
+        if self.process.is_empty() {
+            return;
+        }
+        if self.processes != Processes::default() {
+            out.push(
+                "processes: the [[process]] list gives each process's policy; [processes] \
+                 applies only without a list"
+                    .into(),
+            );
+        }
+        out.extend(processes::validate(&self.process));
+        let runs = |bin: &str| {
+            self.process
+                .iter()
+                .any(|p| p.role == Role::Boundary && p.command.rsplit('/').next() == Some(bin))
+        };
+        let (source, bin) = match self.boundary {
+            Boundary::Plant => ("plant", "plant"),
+            Boundary::Replay { .. } => ("replay", "replay"),
+            Boundary::External => return,
+        };
+        if !runs(bin) {
+            out.push(format!(
+                "process: [boundary] source = {source:?}, but no process of role \
+                 \"boundary\" runs {bin:?} (for drivers of your own, source = \"external\")"
+            ));
         }
     }
 
@@ -863,6 +910,7 @@ impl RigConfig {
                 ));
             }
         }
+        self.validate_process_list(&mut out);
         let t = &self.timing;
         if !t.hybrid_spin_us.is_finite() || t.hybrid_spin_us < 0.0 || t.hybrid_spin_us > 1e6 {
             out.push(format!(

@@ -8,6 +8,7 @@
 pub mod config;
 pub mod domain;
 pub mod hardware;
+pub mod processes;
 pub mod runner;
 pub mod sys;
 pub mod timing;
