@@ -10,7 +10,7 @@ use std::sync::OnceLock;
 use float_shared::records::{
     ACTUATION, BODIES, ESTIMATES, EVENTS, NOZZLES, PLANT_EVENTS, SHAPES, SYSTEMS, THRUST,
 };
-use float_tests::{float, repo, TestRig};
+use float_tests::{float, python, repo, TestRig};
 
 /// The L assembly in lockstep, run once for the tests of this file.
 fn l_run() -> &'static (TestRig, PathBuf) {
@@ -30,41 +30,6 @@ fn l_run() -> &'static (TestRig, PathBuf) {
         );
         (rig, dir)
     })
-}
-
-/// A Python with PyPI's `mcap`: `target/py` (which `.ci/run` creates), made here if it is
-/// missing.
-fn python() -> PathBuf {
-    static PY: OnceLock<PathBuf> = OnceLock::new();
-    PY.get_or_init(|| {
-        let venv = repo().join("target/py");
-        let py = venv.join("bin/python");
-        let has_mcap = |py: &Path| {
-            Command::new(py)
-                .args(["-c", "import mcap"])
-                .status()
-                .is_ok_and(|s| s.success())
-        };
-        if !has_mcap(&py) {
-            let ok = Command::new("python3")
-                .args(["-m", "venv"])
-                .arg(&venv)
-                .status()
-                .is_ok_and(|s| s.success())
-                && Command::new(venv.join("bin/pip"))
-                    .args(["install", "--quiet", "mcap==1.6.0"])
-                    .status()
-                    .is_ok_and(|s| s.success());
-            assert!(
-                ok && has_mcap(&py),
-                "could not make a Python venv with PyPI's mcap in {} (python3 and network \
-                 needed once)",
-                venv.display()
-            );
-        }
-        py
-    })
-    .clone()
 }
 
 /// What `tests/py/check_run.py` found in the run folder.

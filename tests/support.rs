@@ -7,6 +7,7 @@
 
 #![warn(missing_docs)]
 
+pub mod cheader;
 pub mod record_check;
 
 use std::collections::BTreeMap;
@@ -300,4 +301,46 @@ pub fn tick_log(path: &Path) -> Vec<[u64; 6]> {
             std::array::from_fn(|i| u64::from_le_bytes(c[8 * i..8 * i + 8].try_into().unwrap()))
         })
         .collect()
+}
+
+/// The PyPI packages the tests' Python needs: `mcap` (the recorder's test reads
+/// `run.mcap` with it) and the official `iceoryx2` binding at the rig's iceoryx2 version
+/// (the driver tests).
+pub const PY_PACKAGES: [&str; 2] = ["mcap==1.6.0", "iceoryx2==0.10.0"];
+
+/// A Python with [`PY_PACKAGES`]: `target/py` (which `.ci/run` creates), made here if it
+/// is missing or lacks one of them.
+pub fn python() -> PathBuf {
+    static PY: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
+    PY.get_or_init(|| {
+        let venv = repo().join("target/py");
+        let py = venv.join("bin/python");
+        let has_all = |py: &Path| {
+            Command::new(py)
+                .args(["-c", "import mcap, iceoryx2"])
+                .status()
+                .is_ok_and(|s| s.success())
+        };
+        if !has_all(&py) {
+            let ok = (py.exists()
+                || Command::new("python3")
+                    .args(["-m", "venv"])
+                    .arg(&venv)
+                    .status()
+                    .is_ok_and(|s| s.success()))
+                && Command::new(venv.join("bin/pip"))
+                    .args(["install", "--quiet"])
+                    .args(PY_PACKAGES)
+                    .status()
+                    .is_ok_and(|s| s.success());
+            assert!(
+                ok && has_all(&py),
+                "could not make a Python venv with {PY_PACKAGES:?} in {} (python3 and \
+                 network needed once)",
+                venv.display()
+            );
+        }
+        py
+    })
+    .clone()
 }

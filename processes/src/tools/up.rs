@@ -368,10 +368,15 @@ impl Set<'_> {
             };
             let name = p.name().to_string();
             let how = describe(st);
-            let replay = p.entry.role == Role::Boundary
-                && p.entry.command.rsplit('/').next() == Some("replay");
-            if replay && st.success() {
-                say("replay source reached the end of its log");
+            // The hardware's end: a replay at the end of its log, or a driver that
+            // finished (exit code 0) ends the run as done, stopped in order.
+            if p.entry.role == Role::Boundary && st.success() {
+                let replay = p.entry.command.rsplit('/').next() == Some("replay");
+                say(&if replay {
+                    "replay source reached the end of its log".to_string()
+                } else {
+                    format!("{name} (boundary) finished: the hardware's end")
+                });
                 return Ok(Some(Outcome::Done));
             }
             let policy = p.entry.policy;
