@@ -1,4 +1,4 @@
-//! The C header of the hardware boundary, `include/float_wire.h`, generated from the
+//! The C header of the hardware boundary, `c/include/float_wire.h`, generated from the
 //! Rust source of the wire types (`shared/src/wire/mod.rs` for the constants and the
 //! stamp, `shared/src/wire/boundary.rs` for the four payloads): each `#[repr(C)]` struct
 //! with its doc comments, fields and type name, the array sizes as the Rust constants,

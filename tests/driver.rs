@@ -1,7 +1,8 @@
 //! The published wire contract, and a third-party driver on it: the `float_rig` Python
-//! package (`python/`) and the generated C header (`include/float_wire.h`, with a C
+//! package (`python/`) and the generated C header (`c/include/float_wire.h`, with a C
 //! program compiled on it) against the Rust wire types (layouts, golden bytes through the
-//! boundary log), then a Python driver on PyPI's `iceoryx2` behind an external boundary,
+//! boundary log), a C driver on the C API (`c/`) seeing the rig hold a robot at rest
+//! safe, then a Python driver on PyPI's `iceoryx2` behind an external boundary,
 //! started and supervised by `float up`, that plays back a recorded lockstep run and gets
 //! the recorded commands back, and whose death mid-run is handled by its policy.
 
@@ -186,7 +187,7 @@ fn the_c_header_is_generated_from_the_rust_wire_types() {
         &read("shared/src/wire/boundary.rs"),
         &size_by_name,
     );
-    let path = repo().join("include/float_wire.h");
+    let path = repo().join("c/include/float_wire.h");
     if std::env::var_os("FLOAT_BLESS").is_some() {
         std::fs::create_dir_all(path.parent().unwrap()).unwrap();
         std::fs::write(&path, &header).unwrap();
@@ -206,7 +207,7 @@ fn c_checker() -> PathBuf {
         let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
         let st = Command::new(&cc)
             .args(["-std=c11", "-Wall", "-Wextra", "-Werror", "-O1", "-I"])
-            .arg(repo().join("include"))
+            .arg(repo().join("c/include"))
             .arg(repo().join("tests/c/check_wire.c"))
             .arg("-o")
             .arg(&out)
@@ -240,6 +241,84 @@ fn a_c_program_on_the_header_has_the_rust_layouts_and_decodes_golden_bytes() {
         want,
         "decoded through float_wire.h"
     );
+}
+
+/// `c/examples/at_rest.c` compiled on the headers (warnings are errors) and linked with
+/// the C API's static library, `libfloat_driver.a`, which cargo builds for this crate
+/// (a dependency): the newest in the test's own `deps` folder.
+fn c_driver() -> PathBuf {
+    let deps = std::env::current_exe()
+        .unwrap()
+        .parent()
+        .unwrap()
+        .to_path_buf();
+    let lib = std::fs::read_dir(&deps)
+        .unwrap()
+        .flatten()
+        .filter(|e| {
+            let n = e.file_name().to_string_lossy().into_owned();
+            n.starts_with("libfloat_driver-") && n.ends_with(".a")
+        })
+        .max_by_key(|e| e.metadata().and_then(|m| m.modified()).ok())
+        .expect("libfloat_driver.a built (cargo test --workspace builds it)")
+        .path();
+    let out = Path::new(env!("CARGO_TARGET_TMPDIR")).join("at_rest");
+    let cc = std::env::var("CC").unwrap_or_else(|_| "cc".into());
+    let st = Command::new(&cc)
+        .args(["-std=c11", "-Wall", "-Wextra", "-Werror", "-O1", "-I"])
+        .arg(repo().join("c/include"))
+        .arg(repo().join("c/examples/at_rest.c"))
+        .arg(&lib)
+        // What rustc's `--print native-static-libs` names for this target.
+        .args([
+            "-lgcc_s",
+            "-lutil",
+            "-lrt",
+            "-lpthread",
+            "-lm",
+            "-ldl",
+            "-lc",
+        ])
+        .arg("-o")
+        .arg(&out)
+        .status()
+        .unwrap_or_else(|e| panic!("{cc}: {e} (a C compiler is needed)"));
+    assert!(st.success(), "c/examples/at_rest.c does not build");
+    out
+}
+
+#[test]
+fn a_c_driver_of_a_robot_at_rest_sees_the_rig_hold_safe() {
+    let bin = c_driver();
+    let mut list = String::new();
+    for r in ["recorder", "actuator", "supervisor", "estimator", "psd"] {
+        list += &format!(
+            "[[process]]\nname = \"{r}\"\ncommand = \"{r}\"\nrole = \"{r}\"\n\
+             ready = \"float/{r}/health\"\n"
+        );
+    }
+    list += &format!(
+        "[[process]]\nname = \"driver\"\ncommand = {:?}\nargs = [\"{{rig}}\", \"300\"]\n\
+         role = \"boundary\"\n",
+        bin.display().to_string()
+    );
+    let rig = TestRig::new(
+        env!("CARGO_TARGET_TMPDIR"),
+        "drv-c",
+        &format!("clock = \"lockstep\"\n[boundary]\nsource = \"external\"\n{list}"),
+        None,
+    );
+    let (dir, out) = rig.up("a");
+    let log = std::fs::read_to_string(dir.join("driver.log")).unwrap_or_default();
+    assert!(
+        out.status.success(),
+        "{}\n{log}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    // The driver itself checks every command: valves closed, joints held, none missing.
+    assert!(log.contains("at_rest: held safe for 300 ticks"), "{log}");
+    assert_eq!(summary(&dir)["outcome"].as_str(), Some("done"));
+    println!("C driver: {}", log.trim());
 }
 
 /// A recorded lockstep run of the L assembly: its rig and run folder.

@@ -7,7 +7,7 @@
 //! `x,y,v1,v2,v3,v4` (position in F in metres, then the voltages `[x1, x2, y1, y2]` in
 //! volts). [`synthesize`] emulates that procedure through the plant's optics
 //! ([`PsdOptics`]) with its electrode noise (seeded): a grid of known positions over the
-//! granite, each measured [`Procedure::samples`] times and averaged. [`write`] and
+//! granite, each measured [`Procedure::samples`] times and averaged. [`write()`] and
 //! [`read`] store the calibration as TOML.
 //!
 //! Errors name the file (and the line for a CSV row); [`CalibrateError::is_bad_input`]
@@ -342,7 +342,7 @@ pub fn write(cal: &Calibration, path: &Path) -> Result<(), CalibrateError> {
     })
 }
 
-/// Reads a calibration written by [`write`] and checks it.
+/// Reads a calibration written by [`write()`] and checks it.
 pub fn read(path: &Path) -> Result<Calibration, CalibrateError> {
     let text = std::fs::read_to_string(path).map_err(|e| CalibrateError::Io {
         path: path.to_path_buf(),

@@ -9,7 +9,7 @@ pub fn line(args: std::fmt::Arguments<'_>) {
     let _ = out.write_fmt(args).and_then(|()| out.write_all(b"\n"));
 }
 
-/// `println!` for the command line: see [`line`].
+/// `println!` for the command line: see [`line()`].
 #[macro_export]
 macro_rules! say {
     () => { $crate::tools::console::line(format_args!("")) };

@@ -580,15 +580,15 @@ pub struct RigConfig {
     /// services' limits, the file iceoryx2's own tools (`iox2`) read as
     /// `config/iceoryx2.toml`. Default: `iceoryx2.toml` beside the rig file when there is
     /// one, else the rig's own limits ([`rig_defaults`]) in the domain `float_`.
-    /// After [`RigConfig::load`], the file used (`None`: none).
+    /// After [`RigConfig::from_file`], the file used (`None`: none).
     #[serde(default)]
     pub iceoryx2: Option<PathBuf>,
     /// iceoryx2 domain: the prefix of every shared-memory resource, instead of the
     /// iceoryx2 config's (tests give each rig its own). Default: the iceoryx2 config's
-    /// prefix. After [`RigConfig::load`], the domain's name.
+    /// prefix. After [`RigConfig::from_file`], the domain's name.
     #[serde(default)]
     pub domain: String,
-    /// The iceoryx2 domain every node of the rig is built in (set by [`RigConfig::load`];
+    /// The iceoryx2 domain every node of the rig is built in (set by [`RigConfig::from_file`];
     /// a rig parsed otherwise is in [`Domain::default`]).
     #[serde(skip)]
     pub ipc: Domain,
@@ -802,7 +802,7 @@ impl RigConfig {
                 ));
             }
         }
-        // Empty before `load`: the iceoryx2 file's prefix then, which iceoryx2 checks.
+        // Empty before `from_file`: the iceoryx2 file's prefix then, which iceoryx2 checks.
         let d = &self.domain;
         let bad_char = !d
             .chars()

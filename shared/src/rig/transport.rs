@@ -5,7 +5,7 @@
 //! after each send, and a [`Sub`] can block on it, so processes wake on arrival instead of
 //! spinning. Service settings (buffer, history) are fixed per service here, in one place,
 //! so publishers and subscribers always agree. Ports are opened on a typed
-//! [`Topic`](crate::wire::Topic), so both ends agree on the payload type too (iceoryx2
+//! [`Topic`], so both ends agree on the payload type too (iceoryx2
 //! also refuses a mismatch by the payload's versioned type name).
 //!
 //! How a [`Sub`] waits is the node's [`WaitMode`] (the rig's `[timing] wait`): `event`
