@@ -274,7 +274,9 @@ fn a_closed_loop_from_rest_leaves_a_net_base_rotation() {
 }
 
 /// Runs `float plan` on scenario text and expects exit code 2 with `needles` in stderr,
-/// and no output folder.
+/// and no output folder; then `float up --check` on a rig naming the same scenario, which
+/// must refuse it too (exit 2, the file named). Prints the README's table row: the kind
+/// and each command's first line.
 fn expect_bad(name: &str, text: &str, needles: &[&str]) {
     let tmp = Scratch::new(name);
     let (out_dir, out) = plan_text(&tmp, "bad.toml", text, &[]);
@@ -297,6 +299,38 @@ fn expect_bad(name: &str, text: &str, needles: &[&str]) {
         leftovers.len(),
         1,
         "{name}: nothing but the scenario left: {leftovers:?}"
+    );
+    let rig = tmp.join("rig.toml");
+    std::fs::write(
+        &rig,
+        format!(
+            "scenario = \"bad.toml\"\n[psd]\ncalibration = {:?}\n",
+            repo()
+                .join("config/psd_calibration.toml")
+                .display()
+                .to_string()
+        ),
+    )
+    .unwrap();
+    let check = float(&["up", "--check", rig.to_str().unwrap()]);
+    let check_err = String::from_utf8_lossy(&check.stderr);
+    assert_eq!(
+        check.status.code(),
+        Some(2),
+        "{name}: float up --check agrees with float plan: {check_err}"
+    );
+    assert!(check_err.contains("bad.toml"), "{name}: {check_err}");
+    let first = |e: &str| {
+        e.lines()
+            .next()
+            .unwrap_or("")
+            .replace(&tmp.0.display().to_string(), "")
+            .replace("error: /", "")
+    };
+    println!(
+        "| {name} | {} | {} |",
+        first(&err).replace('|', "\\|"),
+        first(&check_err).replace('|', "\\|")
     );
 }
 
@@ -374,6 +408,77 @@ fn bad_scenarios_exit_2_naming_the_file_and_the_field_or_step() {
             )],
         ),
         &["step 0 (wait)", "leaves the granite"],
+    );
+    // The scenario's geometry and physics, checked before planning.
+    let w1 = "outline = [[-0.06, -0.015], [0.06, -0.015], [0.06, 0.015], [-0.06, 0.015]]";
+    expect_bad(
+        "zero-area-outline",
+        &rep(w1, "outline = [[-0.06, 0.0], [0.06, 0.0], [0.0, 0.0]]"),
+        &["workpiece[0].outline", "0 m^2"],
+    );
+    expect_bad(
+        "name-with-comma",
+        &rep("name = \"W1\"", "name = \"W,1\""),
+        &["workpiece[0].name", "','"],
+    );
+    expect_bad(
+        "empty-name",
+        &rep("name = \"W1\"", "name = \"\""),
+        &["workpiece[0].name", "empty"],
+    );
+    expect_bad(
+        "duplicate-part",
+        &rep("name = \"W2\"", "name = \"W1\""),
+        &["workpiece[1].name", "duplicate"],
+    );
+    expect_bad(
+        "slots-at-one-pose",
+        &rep(
+            "{ name = \"S2\", pose = [-0.07, -0.11, -90.0] }",
+            "{ name = \"S2\", pose = [-0.21, -0.11, 90.0] }",
+        ),
+        &["material_table.slots[1].pose", "S1"],
+    );
+    expect_bad(
+        "slot-off-its-table",
+        &rep(
+            "{ name = \"L2\", pose = [0.0, 0.15, -90.0] }",
+            "{ name = \"L2\", pose = [0.0, 0.9, -90.0] }",
+        ),
+        &["assembly_table.slots[1].pose", "outside the table"],
+    );
+    expect_bad(
+        "absurd-mass",
+        &rep("mass = 14.0", "mass = 1e20"),
+        &["assembly_table.mass", "[1, 1000] kg"],
+    );
+    expect_bad(
+        "inertia-off-its-outline",
+        &rep("inertia = 0.583", "inertia = 583.0"),
+        &["assembly_table.inertia", "must be within"],
+    );
+    expect_bad(
+        "joint-outside-limits",
+        &rep(
+            "q_deg = [50.0, -100.0, 50.0, -50.0, 100.0, -50.0]",
+            "q_deg = [50.0, -100.0, 200.0, -50.0, 100.0, -50.0]",
+        ),
+        &["initial.robot.q_deg[2]", "outside the limits"],
+    );
+    expect_bad(
+        "robot-on-a-table",
+        &rep("pose = [0.6, 0.5, 90.0]", "pose = [1.2, 1.4, 90.0]"),
+        &["initial.robot.pose", "on top of"],
+    );
+    expect_bad(
+        "unknown-step-kind",
+        &variant("[[step]]\ndo = \"X\"\nduration = 1.0\n", &[]),
+        &["step[0].do"],
+    );
+    expect_bad(
+        "negative-duration",
+        &rep("duration = 20.0", "duration = -20.0"),
+        &["duration", "must be within"],
     );
 }
 
