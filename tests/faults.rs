@@ -165,6 +165,22 @@ fn rates_off(s: &toml::Table) -> String {
         .join(", ")
 }
 
+/// The recovery a completed fault run must show: each table's final rates within
+/// `mm_s` (mm/s) and `deg_s` (deg/s) of the strategy, well below the rates the strategy
+/// asks (up to 4 mm/s and 0.3 deg/s), so a table left at rest fails.
+fn assert_recovered(what: &str, s: &toml::Table, mm_s: f64, deg_s: f64) {
+    for t in ["MS", "AS"] {
+        let (v, w) = (
+            f(s, &["final_rates", t, "error_mps"]) * 1e3,
+            f(s, &["final_rates", t, "error_degps"]),
+        );
+        assert!(
+            v < mm_s && w < deg_s,
+            "{what}: {t} ends {v:.3} mm/s and {w:.4} deg/s off the strategy (at most {mm_s}, {deg_s})"
+        );
+    }
+}
+
 /// The rig of the fault cases: lockstep, per-tick timing records (they say which tick a
 /// killed process completed last).
 fn lockstep_rig(tag: &str, extra: &str) -> TestRig {
@@ -244,6 +260,7 @@ fn kill_case(name: &str, tag: &str, at: u64) -> String {
             assert_eq!(restarts, 1.0);
             let mm = placement_mm(&s);
             assert!(mm < 3.0, "W1 placed {mm:.2} mm off after the restart");
+            assert_recovered(&format!("kill -9 of the {name}"), &s, 0.5, 0.1);
             let safe = ticks_to_safe(&act, last_tick);
             // The commands stopped: either the watchdog closed everything in time, or the
             // stream came back before it had to (the actuator ran at most `watchdog`
@@ -565,7 +582,9 @@ fn psd_fault_run(tag: &str, faults: &str) -> std::path::PathBuf {
         String::from_utf8_lossy(&out.stderr),
         std::fs::read_to_string(dir.join("summary.toml")).unwrap_or_default()
     );
-    assert_eq!(summary(&dir)["outcome"].as_str(), Some("done"));
+    let s = summary(&dir);
+    assert_eq!(s["outcome"].as_str(), Some("done"));
+    assert_recovered(tag, &s, 0.5, 0.1);
     dir
 }
 
