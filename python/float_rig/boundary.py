@@ -125,6 +125,8 @@ class Boundary:
             if s is None:
                 return
             v = type(s.payload().contents).from_buffer_copy(s.payload().contents)
+            # Give the sample back at once: a subscriber may borrow only a few.
+            s.delete()
             into[v.stamp.tick] = v
 
     def commands_of(self, tick, timeout_s, cancel=lambda: False):
