@@ -139,7 +139,7 @@ fn every_bound_plans_and_writes_or_is_refused_within_a_gib() {
         "one-step-too-many",
         &scenario(Some(&waits(2001, 1.0)), &[]),
         &[],
-        Want::Refused("step"),
+        Want::Refused("at most 2000 steps"),
     );
     // The longest step at the finest output step: a record larger than a disk takes.
     case(

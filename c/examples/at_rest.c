@@ -23,7 +23,9 @@ int main(int argc, char **argv) {
     float_driver *d = float_driver_open(argv[1], "c-driver");
     if (!d) { fprintf(stderr, "at_rest: %s\n", float_driver_error()); return 1; }
     const uint64_t period_ns = 10000000; /* 100 Hz */
-    for (uint64_t k = 0; k < (uint64_t)ticks && !stop; k++) {
+    if (ticks <= 0) { fprintf(stderr, "at_rest: TICKS must be > 0\n"); return 2; }
+    uint64_t k = 0;
+    for (; k < (uint64_t)ticks && !stop; k++) {
         float_EncoderFrame enc = {0};
         float_PsdFrame psd = {0};
         enc.stamp.tick = psd.stamp.tick = k;
@@ -52,7 +54,11 @@ int main(int argc, char **argv) {
             return 1;
         }
     }
-    printf("at_rest: held safe for %ld ticks\n", ticks);
     float_driver_close(d);
+    if (k < (uint64_t)ticks) {
+        fprintf(stderr, "at_rest: stopped after %llu of %ld ticks\n", (unsigned long long)k, ticks);
+        return 1;
+    }
+    printf("at_rest: held safe for %llu ticks\n", (unsigned long long)k);
     return 0;
 }

@@ -1,8 +1,10 @@
 /*
  * float_driver.h: the FLOAT rig's hardware boundary for drivers in C, over the rig's own
- * iceoryx2 transport (link target/<profile>/libfloat_driver.a, built by
- * `cargo build -p float-driver-c`, with -lpthread -ldl -lm). The payloads are those of
- * float_wire.h. A function that fails returns NULL or -1; float_driver_error() says why.
+ * iceoryx2 transport. Link target/<profile>/libfloat_driver.a, built by
+ * `cargo build -p float-driver-c`, with what rustc's --print native-static-libs names:
+ * -lgcc_s -lutil -lrt -lpthread -lm -ldl -lc. The payloads are those of float_wire.h.
+ * A function that fails returns NULL or -1; float_driver_error() says why (per thread).
+ * A float_driver is not thread-safe: use each from one thread at a time.
  */
 #ifndef FLOAT_DRIVER_H
 #define FLOAT_DRIVER_H

@@ -98,7 +98,12 @@ static int decode(const char *path) {
     while (at < len) {
         unsigned char kind = buf[at];
         uint32_t n, crc;
+        if (at + 5 > len) { fprintf(stderr, "truncated header at %zu\n", at); return 1; }
         memcpy(&n, buf + at + 1, 4);
+        if (n > len || at + 5 + (size_t)n + 4 > len) {
+            fprintf(stderr, "record at %zu: length %u past the end\n", at, n);
+            return 1;
+        }
         memcpy(&crc, buf + at + 5 + n, 4);
         if (crc32(buf + at, 5 + n) != crc) { fprintf(stderr, "CRC at %zu\n", at); return 1; }
         const unsigned char *p = buf + at + 5;

@@ -127,6 +127,11 @@ fn spawn(
     // Its own process group: a Ctrl-C at the terminal reaches float up only, which then
     // stops the processes in order (the actuation last).
     std::os::unix::process::CommandExt::process_group(&mut cmd, 0);
+    // Every child, the rig's own or a driver of the user's, gets SIGTERM if float up dies.
+    // SAFETY: the hook makes only async-signal-safe calls (prctl, getppid).
+    unsafe {
+        std::os::unix::process::CommandExt::pre_exec(&mut cmd, sys::child_dies_with_parent);
+    }
     if restarted {
         cmd.arg("--restarted");
     }
@@ -166,7 +171,8 @@ fn stop(p: &mut Proc, grace: Duration) -> String {
     if let Ok(Some(st)) = p.child.try_wait() {
         return describe(st);
     }
-    sys::send_signal(p.child.id(), Signal::Term);
+    // The child's whole group: a driver behind a wrapper script stops too.
+    sys::signal_group(p.child.id(), Signal::Term);
     let t = Instant::now();
     while t.elapsed() < grace {
         if let Ok(Some(st)) = p.child.try_wait() {
@@ -174,6 +180,7 @@ fn stop(p: &mut Proc, grace: Duration) -> String {
         }
         std::thread::sleep(Duration::from_millis(10));
     }
+    sys::signal_group(p.child.id(), Signal::Kill);
     let _ = p.child.kill();
     p.child
         .wait()
@@ -370,8 +377,9 @@ impl Set<'_> {
             let how = describe(st);
             // The hardware's end: a replay at the end of its log, or a driver that
             // finished (exit code 0) ends the run as done, stopped in order.
-            if p.entry.role == Role::Boundary && st.success() {
-                let replay = p.entry.command.rsplit('/').next() == Some("replay");
+            let replay = p.entry.command == "replay";
+            let own_plant = p.entry.health_name() == Some("plant") && !replay;
+            if p.entry.role == Role::Boundary && st.success() && !own_plant {
                 say(&if replay {
                     "replay source reached the end of its log".to_string()
                 } else {

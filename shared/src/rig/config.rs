@@ -696,7 +696,14 @@ impl RigConfig {
             file: file.clone(),
             source,
         })?;
-        let cfg = Domain::parse_config(&text).map_err(|msg| ConfigError::Parse { file, msg })?;
+        let cfg = Domain::parse_config(&text).map_err(|msg| ConfigError::Parse {
+            file: file.clone(),
+            msg,
+        })?;
+        let problems = crate::rig::domain::below_rig_limits(&cfg);
+        if !problems.is_empty() {
+            return Err(ConfigError::Invalid { file, problems });
+        }
         self.iceoryx2 = Some(path);
         Ok(cfg)
     }
@@ -736,7 +743,7 @@ impl RigConfig {
         let runs = |bin: &str| {
             self.process
                 .iter()
-                .any(|p| p.role == Role::Boundary && p.command.rsplit('/').next() == Some(bin))
+                .any(|p| p.role == Role::Boundary && p.command == bin)
         };
         let (source, bin) = match self.boundary {
             Boundary::Plant => ("plant", "plant"),

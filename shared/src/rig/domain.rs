@@ -35,6 +35,37 @@ pub fn rig_defaults() -> Config {
     cfg
 }
 
+/// The limits of `cfg` below the rig's own ([`rig_defaults`]), as `field: message`: with
+/// fewer publishers, subscribers, listeners or nodes per service the rig's processes
+/// cannot all connect (a restart, the recorder, `float up` and viewers included).
+pub fn below_rig_limits(cfg: &Config) -> Vec<String> {
+    let (d, c) = (rig_defaults(), cfg);
+    let (dp, cp) = (&d.defaults.publish_subscribe, &c.defaults.publish_subscribe);
+    let (de, ce) = (&d.defaults.event, &c.defaults.event);
+    [
+        (
+            "publish-subscribe.max-publishers",
+            cp.max_publishers,
+            dp.max_publishers,
+        ),
+        (
+            "publish-subscribe.max-subscribers",
+            cp.max_subscribers,
+            dp.max_subscribers,
+        ),
+        ("publish-subscribe.max-nodes", cp.max_nodes, dp.max_nodes),
+        ("event.max-listeners", ce.max_listeners, de.max_listeners),
+        ("event.max-notifiers", ce.max_notifiers, de.max_notifiers),
+        ("event.max-nodes", ce.max_nodes, de.max_nodes),
+    ]
+    .iter()
+    .filter(|(_, got, need)| got < need)
+    .map(|(f, got, need)| {
+        format!("defaults.{f}: at least {need}, the rig's processes need them (got {got})")
+    })
+    .collect()
+}
+
 /// An iceoryx2 domain: the config every node of a rig is built with. It comes from the
 /// rig's iceoryx2 config file, with the rig file's `domain` as prefix when it names one.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -100,6 +131,18 @@ mod tests {
         assert_eq!(d.name(), "ft_x");
         assert_eq!(d.config().defaults.publish_subscribe.max_subscribers, 3);
         assert!(Domain::named("a/b").is_err());
+    }
+
+    #[test]
+    fn limits_below_the_rigs_are_named() {
+        assert!(below_rig_limits(&rig_defaults()).is_empty());
+        let only_prefix = Domain::parse_config("[global]\nprefix = \"x_\"\n").unwrap();
+        let p = below_rig_limits(&only_prefix);
+        assert!(
+            p.iter()
+                .any(|m| m.starts_with("defaults.publish-subscribe.max-subscribers: at least 16")),
+            "{p:?}"
+        );
     }
 
     #[test]

@@ -144,10 +144,10 @@ impl ProcessEntry {
     }
 
     /// The name of the health service it publishes (`float/<that>/health`) when it is one
-    /// of the rig's own binaries; `None` for any other program.
+    /// of the rig's own binaries (a bare name, found beside `float`); `None` for any other
+    /// program, a path such as `./drivers/plant` included.
     pub fn health_name(&self) -> Option<&'static str> {
-        let bin = self.command.rsplit('/').next().unwrap_or(&self.command);
-        Some(match bin {
+        Some(match self.command.as_str() {
             "recorder" => "recorder",
             "psd" => "psd",
             "estimator" => "estimator",
@@ -299,10 +299,65 @@ pub fn validate(list: &[ProcessEntry]) -> Vec<String> {
             ));
         }
     }
-    if let Err(cycle) = start_order(list) {
-        out.push(cycle);
+    match start_order(list) {
+        Err(cycle) => out.push(cycle),
+        Ok(order) => ready_before(list, &order, &mut out),
     }
+    safe_stop_order(list, &mut out);
     out
+}
+
+/// A readiness service must be published by the entry itself or by one started before it
+/// (else the start would wait for a process not started yet).
+fn ready_before(list: &[ProcessEntry], order: &[usize], out: &mut Vec<String>) {
+    let pos = |i: usize| order.iter().position(|&k| k == i).unwrap_or(usize::MAX);
+    for (i, p) in list.iter().enumerate() {
+        let Some(r) = p.ready_name() else {
+            continue;
+        };
+        let by = (0..list.len()).find(|&j| list[j].health_name() == Some(r));
+        if let Some(j) = by {
+            if pos(j) > pos(i) {
+                out.push(format!(
+                    "process[{i}].ready: {:?} is published by {:?}, which starts after {:?}",
+                    p.ready, list[j].name, p.name
+                ));
+            }
+        }
+    }
+}
+
+/// The stop order keeps the hardware safe: the supervisor stops before the actuator (its
+/// last command makes the actuator hold safe), the actuator before the boundary (the
+/// hardware gets its closed valves and held joints), the boundary before the recorder
+/// (which records everything); a `stop` rank that inverts this is refused.
+fn safe_stop_order(list: &[ProcessEntry], out: &mut Vec<String>) {
+    let chain = [
+        Role::Supervisor,
+        Role::Actuator,
+        Role::Boundary,
+        Role::Recorder,
+    ];
+    for w in chain.windows(2) {
+        let (early, late) = (w[0], w[1]);
+        for (i, a) in list.iter().enumerate().filter(|(_, p)| p.role == early) {
+            for (j, b) in list.iter().enumerate().filter(|(_, p)| p.role == late) {
+                if a.stop_rank() >= b.stop_rank() {
+                    out.push(format!(
+                        "process[{}].stop: {:?} ({}) must stop before {:?} ({}) to keep the \
+                         hardware safe (stop ranks {} and {})",
+                        if a.stop.is_some() { i } else { j },
+                        a.name,
+                        early.name(),
+                        b.name,
+                        late.name(),
+                        a.stop_rank(),
+                        b.stop_rank()
+                    ));
+                }
+            }
+        }
+    }
 }
 
 /// The start order: the list's order, except that a process comes after those its
@@ -445,7 +500,17 @@ mod tests {
 
     #[test]
     fn every_kind_of_bad_list_is_named() {
-        let cases: [(&str, &str); 7] = [
+        let cases: [(&str, &str); 9] = [
+            (
+                "[[process]]\nname = \"d\"\ncommand = \"d\"\nrole = \"boundary\"\nstop = 0\n",
+                "process[5].stop: \"actuator\" (actuator) must stop before \"d\" (boundary)",
+            ),
+            (
+                "[[process]]\nname = \"v\"\ncommand = \"v\"\nrole = \"observer\"\n\
+                 ready = \"float/plant/health\"\n\
+                 [[process]]\nname = \"p\"\ncommand = \"plant\"\nrole = \"boundary\"\n",
+                "process[5].ready: \"float/plant/health\" is published by \"p\", which starts after \"v\"",
+            ),
             (
                 "[[process]]\nname = \"psd\"\ncommand = \"x\"\nrole = \"observer\"\n",
                 "process[5].name: \"psd\" is also the name of process[4]",

@@ -134,6 +134,45 @@ pub fn send_signal(pid: u32, sig: Signal) -> bool {
     unsafe { libc::kill(pid, s) == 0 }
 }
 
+/// Sends `sig` to the process group `pid` leads (a child started in a group of its
+/// own): the child and whatever it started, such as a driver behind a wrapper script;
+/// false if there is no such group.
+pub fn signal_group(pid: u32, sig: Signal) -> bool {
+    let s = match sig {
+        Signal::Term => libc::SIGTERM,
+        Signal::Kill => libc::SIGKILL,
+    };
+    let Ok(pid) = libc::pid_t::try_from(pid) else {
+        return false;
+    };
+    // SAFETY: kill(2) with a negative pid (a group) and a signal number has no memory
+    // effects.
+    unsafe { libc::kill(-pid, s) == 0 }
+}
+
+/// For a child between fork and exec (`CommandExt::pre_exec`): it gets SIGTERM when the
+/// parent dies, whatever program it then runs (a driver of any language). Makes only
+/// async-signal-safe calls; an error if the parent is already gone.
+pub fn child_dies_with_parent() -> std::io::Result<()> {
+    // SAFETY: prctl(PR_SET_PDEATHSIG) only sets a flag of this process; getppid cannot
+    // fail; both are async-signal-safe.
+    unsafe {
+        libc::prctl(
+            libc::PR_SET_PDEATHSIG,
+            libc::SIGTERM as libc::c_ulong,
+            0,
+            0,
+            0,
+        );
+        if libc::getppid() == 1 {
+            return Err(std::io::Error::other(
+                "the parent died before the child started",
+            ));
+        }
+    }
+    Ok(())
+}
+
 /// The CPUs this thread may run on, ascending (all of 0..N if the kernel does not say).
 pub fn allowed_cpus() -> Vec<usize> {
     // SAFETY: a zeroed cpu_set_t is an empty set; the kernel writes at most its size.

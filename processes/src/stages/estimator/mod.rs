@@ -192,7 +192,7 @@ impl Default for EstimatorOptions {
 }
 
 impl EstimatorOptions {
-    /// The rig's figures: encoder resolution and valve delays of its plant section.
+    /// The rig's figures: encoder resolution and valve delays, from `[hardware]`.
     pub fn from_rig(rig: &RigConfig) -> Self {
         Self {
             encoder_counts: rig.hardware.encoder_counts,

@@ -142,6 +142,16 @@ fn base_table(opts: &BenchOptions, rig: &RigConfig, file: &str) -> Result<toml::
     if let Some(f) = &rig.iceoryx2 {
         base.insert("iceoryx2".into(), toml::Value::String(abs_string(f)));
     }
+    // A `[[process]]` command given as a path is relative to the rig file.
+    if let Some(toml::Value::Array(list)) = base.get_mut("process") {
+        for e in list.iter_mut() {
+            if let Some(toml::Value::String(c)) = e.get_mut("command") {
+                if c.contains('/') {
+                    *c = abs_string(&rig.resolve(Path::new(c.as_str())));
+                }
+            }
+        }
+    }
     let psd = base
         .entry("psd")
         .or_insert_with(|| toml::Value::Table(toml::Table::new()));
