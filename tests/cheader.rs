@@ -136,9 +136,30 @@ fn comment(out: &mut String, indent: &str, doc: &[String]) {
     let _ = writeln!(out, "{indent} */");
 }
 
+/// `pub const NAME: &str = "value";` of `src`, for the names asked.
+fn str_constants(src: &str, names: &[&str]) -> Vec<(String, String)> {
+    names
+        .iter()
+        .map(|n| {
+            let key = format!("pub const {n}: &str = \"");
+            let v = src
+                .lines()
+                .find_map(|l| l.trim().strip_prefix(&key)?.strip_suffix("\";"))
+                .unwrap_or_else(|| panic!("service {n} in wire/mod.rs"));
+            (n.to_string(), v.to_string())
+        })
+        .collect()
+}
+
 /// The header, from the text of `wire/mod.rs` and `wire/boundary.rs`; `size_of` gives
-/// each struct's size in bytes (asserted by the C compiler).
-pub fn generate(mod_rs: &str, boundary_rs: &str, size_of: &dyn Fn(&str) -> usize) -> String {
+/// each struct's size in bytes (asserted by the C compiler), `qos` the boundary
+/// services' subscriber buffer and history.
+pub fn generate(
+    mod_rs: &str,
+    boundary_rs: &str,
+    size_of: &dyn Fn(&str) -> usize,
+    qos: (usize, usize),
+) -> String {
     let mut all: Vec<Struct> = structs(mod_rs)
         .into_iter()
         .filter(|s| s.name == "Stamp")
@@ -159,15 +180,14 @@ pub fn generate(mod_rs: &str, boundary_rs: &str, size_of: &dyn Fn(&str) -> usize
         let _ = writeln!(h, "#define FLOAT_{n} {v}");
     }
     h += "\n";
-    for (n, v) in [
-        ("HW_PSD", "float/hw/psd"),
-        ("HW_ENCODERS", "float/hw/encoders"),
-        ("HW_VALVES", "float/hw/valves"),
-        ("HW_SERVOS", "float/hw/servos"),
-    ] {
+    for (n, v) in str_constants(mod_rs, &["HW_PSD", "HW_ENCODERS", "HW_VALVES", "HW_SERVOS"]) {
         let _ = writeln!(h, "#define FLOAT_SERVICE_{n} \"{v}\"");
     }
-    h += "#define FLOAT_SUBSCRIBER_BUFFER 64\n#define FLOAT_HISTORY 0\n\n";
+    let _ = writeln!(
+        h,
+        "#define FLOAT_SUBSCRIBER_BUFFER {}\n#define FLOAT_HISTORY {}\n",
+        qos.0, qos.1
+    );
     for s in &all {
         comment(&mut h, "", &s.doc);
         let _ = writeln!(h, "typedef struct float_{} {{", s.name);

@@ -13,7 +13,8 @@ use std::sync::OnceLock;
 use std::time::{Duration, Instant};
 
 use float_shared::boundary::{LogWriter, Record};
-use float_shared::rig::transport::{type_name, Payload};
+use float_shared::rig::transport::{self, type_name, Payload};
+use float_shared::wire::services;
 use float_shared::wire::{EncoderFrame, PsdFrame, ServoCommand, Stamp, ValveCommand};
 use float_tests::{cheader, python, repo, summary, TestRig};
 use serde_json::{json, Value};
@@ -84,9 +85,46 @@ fn rust_layout() -> Value {
     })
 }
 
+/// The contract's constants, as the checkers print them: the array sizes, the boundary
+/// services' names and their subscriber buffer and history (the same for all four).
+fn rust_constants() -> Value {
+    let q = transport::qos(services::HW_PSD);
+    for s in [
+        services::HW_ENCODERS,
+        services::HW_VALVES,
+        services::HW_SERVOS,
+    ] {
+        assert_eq!(transport::qos(s), q, "{s}");
+    }
+    json!({
+        "MAX_BULBS": float_shared::wire::MAX_BULBS,
+        "JOINTS": float_shared::wire::JOINTS,
+        "NOZZLES": float_shared::wire::NOZZLES,
+        "HW_PSD": services::HW_PSD,
+        "HW_ENCODERS": services::HW_ENCODERS,
+        "HW_VALVES": services::HW_VALVES,
+        "HW_SERVOS": services::HW_SERVOS,
+        "SUBSCRIBER_BUFFER": q.0,
+        "HISTORY": q.1,
+    })
+}
+
 #[test]
 fn the_python_package_has_the_rust_wire_types_layouts() {
     assert_eq!(check_wire(&["layout"]), rust_layout());
+    assert_eq!(check_wire(&["constants"]), rust_constants());
+    // The limits it joins a domain with when the rig names no iceoryx2 file.
+    let d = float_shared::rig::domain::rig_defaults();
+    let (p, e) = (&d.defaults.publish_subscribe, &d.defaults.event);
+    assert_eq!(
+        check_wire(&["limits"]),
+        json!({
+            "publish_subscribe": {"max_publishers": p.max_publishers,
+                "max_subscribers": p.max_subscribers, "max_nodes": p.max_nodes},
+            "event": {"max_listeners": e.max_listeners, "max_notifiers": e.max_notifiers,
+                "max_nodes": e.max_nodes},
+        })
+    );
 }
 
 /// A boundary log of one record of each kind, every field distinct, and what a decoder
@@ -186,6 +224,7 @@ fn the_c_header_is_generated_from_the_rust_wire_types() {
         &read("shared/src/wire/mod.rs"),
         &read("shared/src/wire/boundary.rs"),
         &size_by_name,
+        transport::qos(services::HW_PSD),
     );
     let path = repo().join("c/include/float_wire.h");
     if std::env::var_os("FLOAT_BLESS").is_some() {
@@ -235,6 +274,7 @@ fn run_c(args: &[&str]) -> Value {
 #[test]
 fn a_c_program_on_the_header_has_the_rust_layouts_and_decodes_golden_bytes() {
     assert_eq!(run_c(&["layout"]), rust_layout());
+    assert_eq!(run_c(&["constants"]), rust_constants());
     let (path, want) = golden();
     assert_eq!(
         run_c(&["decode", path.to_str().unwrap()]),

@@ -147,8 +147,18 @@ static int decode(const char *path) {
     return 0;
 }
 
+static void constants(void) {
+    printf("{\"MAX_BULBS\": %d, \"JOINTS\": %d, \"NOZZLES\": %d, ", FLOAT_MAX_BULBS, FLOAT_JOINTS,
+           FLOAT_NOZZLES);
+    printf("\"HW_PSD\": \"%s\", \"HW_ENCODERS\": \"%s\", \"HW_VALVES\": \"%s\", \"HW_SERVOS\": \"%s\", ",
+           FLOAT_SERVICE_HW_PSD, FLOAT_SERVICE_HW_ENCODERS, FLOAT_SERVICE_HW_VALVES,
+           FLOAT_SERVICE_HW_SERVOS);
+    printf("\"SUBSCRIBER_BUFFER\": %d, \"HISTORY\": %d}\n", FLOAT_SUBSCRIBER_BUFFER, FLOAT_HISTORY);
+}
+
 int main(int argc, char **argv) {
     if (argc >= 2 && strcmp(argv[1], "layout") == 0) { layout(); return 0; }
+    if (argc >= 2 && strcmp(argv[1], "constants") == 0) { constants(); return 0; }
     if (argc >= 3 && strcmp(argv[1], "decode") == 0) return decode(argv[2]);
     fprintf(stderr, "usage: check_wire layout | decode LOG\n");
     return 2;

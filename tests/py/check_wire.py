@@ -32,5 +32,13 @@ if sys.argv[1] == "layout":
             }
         )
     )
+elif sys.argv[1] == "limits":
+    from float_rig import boundary
+
+    print(json.dumps(boundary._LIMITS))
+elif sys.argv[1] == "constants":
+    names = ["MAX_BULBS", "JOINTS", "NOZZLES", "HW_PSD", "HW_ENCODERS", "HW_VALVES", "HW_SERVOS",
+             "SUBSCRIBER_BUFFER", "HISTORY"]
+    print(json.dumps({n: getattr(wire, n) for n in names}))
 else:
     print(json.dumps([{type(r).__name__: plain(r)} for r in log.read(sys.argv[2])]))

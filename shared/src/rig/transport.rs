@@ -62,12 +62,12 @@ pub struct RigNode {
     spin: Duration,
 }
 
-/// How many samples a subscriber buffers, and the history a late subscriber gets: 64
-/// samples everywhere (the recorder drains every service at least every 20 ms, and in
-/// lockstep the plant runs at most `RECORDER_LAG` ticks ahead of it); the status services
-/// (health, the supervisor's status, the recorder's progress) keep their last sample for
-/// a late subscriber.
-fn qos(service: &str) -> (usize, usize) {
+/// How many samples a subscriber of `service` buffers, and the history a late subscriber
+/// gets: 64 samples everywhere (the recorder drains every service at least every 20 ms,
+/// and in lockstep the plant runs at most `RECORDER_LAG` ticks ahead of it); the status
+/// services (health, the supervisor's status, the recorder's progress) keep their last
+/// sample for a late subscriber. Part of the driver contract (the boundary's: 64, 0).
+pub fn qos(service: &str) -> (usize, usize) {
     use crate::wire::services::{RECORDER, SUPERVISOR};
     if service.ends_with("/health") || service == SUPERVISOR || service == RECORDER {
         (64, 1)
