@@ -331,9 +331,17 @@ impl<T: Payload> Sub<T> {
                 std::thread::sleep(Duration::from_micros(200));
             }
         };
+        // Whether the last call took every pending notification: a wake-up does
+        // (`timed_wait` collects all that came), so only a sample found before any wait
+        // leaves its notification to take (else the next wait would wake on it). Skipping
+        // that `try_wait` after a wake saves its system calls (a non-blocking `recvfrom`
+        // that fails with EAGAIN, and the socket's mode set back and forth).
+        let mut woke = false;
         loop {
             if self.has_samples()? {
-                let _ = listener.try_wait(|_| {});
+                if !woke {
+                    let _ = listener.try_wait(|_| {});
+                }
                 return Ok(true);
             }
             let left = deadline.saturating_duration_since(Instant::now());
@@ -341,7 +349,7 @@ impl<T: Payload> Sub<T> {
                 return Ok(false);
             }
             match listener.timed_wait(|_| {}, left) {
-                Ok(_) => {}
+                Ok(_) => woke = true,
                 // A signal (SIGTERM from `float up`) interrupts the wait: not an error, the
                 // caller checks the termination flag.
                 Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal) => {
