@@ -4,13 +4,9 @@
 //! The costs are printed (`cargo test --test bounds -- --nocapture`), not asserted.
 
 use std::path::Path;
-use std::process::Command;
 use std::time::Instant;
 
-use float_tests::{bin, repo, Scratch};
-
-/// The limit: 1 GiB of address space, in KiB for `ulimit -v`.
-const LIMIT_KIB: u64 = 1 << 20;
+use float_tests::{left_behind, plan_within_a_gib, repo, Scratch};
 
 /// The default scenario with its steps replaced and `edits` made.
 fn scenario(steps: Option<&str>, edits: &[(&str, &str)]) -> String {
@@ -48,17 +44,7 @@ fn case(name: &str, text: &str, extra: &[&str], want: Want) {
     std::fs::write(&sc, text).unwrap();
     let out_dir = tmp.join("out");
     let t = Instant::now();
-    let out = Command::new("sh")
-        .arg("-c")
-        .arg(format!("ulimit -v {LIMIT_KIB} && exec \"$0\" \"$@\""))
-        .arg(bin("float"))
-        .arg("plan")
-        .arg(&sc)
-        .arg("--out")
-        .arg(&out_dir)
-        .args(extra)
-        .output()
-        .unwrap();
+    let out = plan_within_a_gib(&sc, &out_dir, extra);
     let secs = t.elapsed().as_secs_f64();
     let err = String::from_utf8_lossy(&out.stderr);
     let code = out.status.code();
@@ -67,12 +53,7 @@ fn case(name: &str, text: &str, extra: &[&str], want: Want) {
         "{name}: killed by a signal ({:?}): {err}",
         out.status
     );
-    let left: Vec<String> = std::fs::read_dir(&tmp.0)
-        .unwrap()
-        .flatten()
-        .map(|e| e.file_name().to_string_lossy().into_owned())
-        .filter(|n| n != "s.toml" && n != "out")
-        .collect();
+    let left = left_behind(&tmp.0, &["s.toml", "out"]);
     assert!(left.is_empty(), "{name}: left behind {left:?}");
     let record = dir_bytes(&out_dir);
     match want {

@@ -108,17 +108,18 @@ fn structs(src: &str) -> Vec<Struct> {
     out
 }
 
-/// `pub const NAME: usize = N;` of `src`, for the names asked.
-fn constants(src: &str, names: &[&str]) -> Vec<(String, String)> {
+/// The values of `pub const NAME: TY = VALUE;` in `src` for the names asked (string
+/// values without their quotes).
+fn constants(src: &str, ty: &str, names: &[&str]) -> Vec<(String, String)> {
     names
         .iter()
         .map(|n| {
-            let key = format!("pub const {n}: usize = ");
+            let key = format!("pub const {n}: {ty} = ");
             let v = src
                 .lines()
                 .find_map(|l| l.trim().strip_prefix(&key)?.strip_suffix(';'))
                 .unwrap_or_else(|| panic!("constant {n} in wire/mod.rs"));
-            (n.to_string(), v.to_string())
+            (n.to_string(), v.trim_matches('"').to_string())
         })
         .collect()
 }
@@ -134,21 +135,6 @@ fn comment(out: &mut String, indent: &str, doc: &[String]) {
         let _ = writeln!(out, "{indent} * {d}");
     }
     let _ = writeln!(out, "{indent} */");
-}
-
-/// `pub const NAME: &str = "value";` of `src`, for the names asked.
-fn str_constants(src: &str, names: &[&str]) -> Vec<(String, String)> {
-    names
-        .iter()
-        .map(|n| {
-            let key = format!("pub const {n}: &str = \"");
-            let v = src
-                .lines()
-                .find_map(|l| l.trim().strip_prefix(&key)?.strip_suffix("\";"))
-                .unwrap_or_else(|| panic!("service {n} in wire/mod.rs"));
-            (n.to_string(), v.to_string())
-        })
-        .collect()
 }
 
 /// The header, from the text of `wire/mod.rs` and `wire/boundary.rs`; `size_of` gives
@@ -176,11 +162,15 @@ pub fn generate(
     h += " * followed by a notify on \"<service>.ready\"; apply the commands whose stamp.tick\n";
     h += " * is k. Subscriber buffer 64, history 0, safe overflow.\n */\n\n";
     h += "#ifndef FLOAT_WIRE_H\n#define FLOAT_WIRE_H\n\n#include <stdint.h>\n\n";
-    for (n, v) in constants(mod_rs, &["MAX_BULBS", "JOINTS", "NOZZLES"]) {
+    for (n, v) in constants(mod_rs, "usize", &["MAX_BULBS", "JOINTS", "NOZZLES"]) {
         let _ = writeln!(h, "#define FLOAT_{n} {v}");
     }
     h += "\n";
-    for (n, v) in str_constants(mod_rs, &["HW_PSD", "HW_ENCODERS", "HW_VALVES", "HW_SERVOS"]) {
+    for (n, v) in constants(
+        mod_rs,
+        "&str",
+        &["HW_PSD", "HW_ENCODERS", "HW_VALVES", "HW_SERVOS"],
+    ) {
         let _ = writeln!(h, "#define FLOAT_SERVICE_{n} \"{v}\"");
     }
     let _ = writeln!(

@@ -16,7 +16,7 @@ use float_shared::boundary::{LogWriter, Record};
 use float_shared::rig::transport::{self, type_name, Payload};
 use float_shared::wire::services;
 use float_shared::wire::{EncoderFrame, PsdFrame, ServoCommand, Stamp, ValveCommand};
-use float_tests::{cheader, python, repo, summary, TestRig};
+use float_tests::{cheader, own_process_list, python, repo, stop_order, summary, TestRig};
 use serde_json::{json, Value};
 
 /// `tests/py/check_wire.py ARGS` with the repository's `float_rig` package; its JSON.
@@ -330,13 +330,7 @@ fn c_driver() -> PathBuf {
 #[test]
 fn a_c_driver_of_a_robot_at_rest_sees_the_rig_hold_safe() {
     let bin = c_driver();
-    let mut list = String::new();
-    for r in ["recorder", "actuator", "supervisor", "estimator", "psd"] {
-        list += &format!(
-            "[[process]]\nname = \"{r}\"\ncommand = \"{r}\"\nrole = \"{r}\"\n\
-             ready = \"float/{r}/health\"\n"
-        );
-    }
+    let mut list = own_process_list("");
     list += &format!(
         "[[process]]\nname = \"driver\"\ncommand = {:?}\nargs = [\"{{rig}}\", \"300\"]\n\
          role = \"boundary\"\n",
@@ -384,13 +378,7 @@ fn recorded() -> &'static (TestRig, PathBuf) {
 /// A rig whose boundary is the Python replay driver playing `log`, with `policy` and
 /// the driver's `extra` arguments.
 fn python_driver_rig(tag: &str, log: &Path, policy: &str, extra: &str) -> TestRig {
-    let mut list = String::new();
-    for r in ["recorder", "actuator", "supervisor", "estimator", "psd"] {
-        list += &format!(
-            "[[process]]\nname = \"{r}\"\ncommand = \"{r}\"\nrole = \"{r}\"\n\
-             ready = \"float/{r}/health\"\n"
-        );
-    }
+    let mut list = own_process_list("");
     let script = repo().join("python/examples/replay_driver.py");
     list += &format!(
         "[[process]]\nname = \"driver\"\ncommand = {:?}\n\
@@ -475,12 +463,7 @@ fn a_python_drivers_death_mid_run_is_handled_by_its_policy() {
     );
     let out = std::fs::read_to_string(rig.dir.join("a.out")).unwrap();
     assert!(out.contains("driver died (killed by signal 9)"), "{out}");
-    let order: Vec<&str> = s["processes"]["stop_order"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .filter_map(|v| v.as_str())
-        .collect();
+    let order = stop_order(&s);
     assert_eq!(
         order,
         [

@@ -25,8 +25,8 @@ use std::path::Path;
 use std::time::{Duration, Instant};
 
 use float_tests::{
-    f, float, read_bodies, read_events, repo, signal, summary, tick_log, tick_log_starts,
-    tick_log_ticks, TestRig,
+    f, float, own_process_list, read_bodies, read_events, repo, signal, stop_order, summary,
+    tick_log, tick_log_starts, tick_log_ticks, TestRig,
 };
 
 const TMP: &str = env!("CARGO_TARGET_TMPDIR");
@@ -472,12 +472,7 @@ fn the_recorder_on_a_full_disk_stops_the_run_safely() {
         .unwrap()
         .contains("run.mcap: File too large"));
     assert_eq!(f(&s, &["restarts", "count"]), 0.0);
-    let order: Vec<&str> = s["processes"]["stop_order"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_str().unwrap())
-        .collect();
+    let order = stop_order(&s);
     assert_eq!(
         order,
         [
@@ -683,12 +678,7 @@ fn sigterm_of_float_up_stops_every_process_in_order_the_actuation_last_and_safe(
     assert_eq!(code, Some(130), "interrupted");
     let s = summary(&dir);
     assert_eq!(s["outcome"].as_str(), Some("interrupted"));
-    let order: Vec<&str> = s["processes"]["stop_order"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_str().unwrap())
-        .collect();
+    let order = stop_order(&s);
     assert_eq!(
         order,
         [
@@ -700,8 +690,8 @@ fn sigterm_of_float_up_stops_every_process_in_order_the_actuation_last_and_safe(
             "recorder"
         ]
     );
-    for p in order {
-        let how = s["processes"][p]["exit"].as_str().unwrap();
+    for p in &order {
+        let how = s["processes"][p.as_str()]["exit"].as_str().unwrap();
         assert_eq!(how, "exit code 0", "{p} stopped by itself on SIGTERM");
     }
     // The hardware's last ticks: the supervisor's stream ended, the actuator held safe.
@@ -766,24 +756,6 @@ fn rejected(rig: &Path, dir: &Path, want: &[&str]) -> String {
         }
     }
     unreachable!()
-}
-
-/// The default process set as a `[[process]]` list, with `boundary` (a program of the
-/// rig's own, or "" for none) as the plant.
-fn own_process_list(boundary: &str) -> String {
-    let mut s = String::new();
-    for r in ["recorder", "actuator", "supervisor", "estimator", "psd"] {
-        s += &format!(
-            "[[process]]\nname = \"{r}\"\ncommand = \"{r}\"\nrole = \"{r}\"\n\
-             ready = \"float/{r}/health\"\n"
-        );
-    }
-    if !boundary.is_empty() {
-        s += &format!(
-            "[[process]]\nname = \"plant\"\ncommand = \"{boundary}\"\nrole = \"boundary\"\n"
-        );
-    }
-    s
 }
 
 #[test]
@@ -1217,12 +1189,7 @@ fn a_drivers_death_is_noticed_named_shown_and_handled_by_its_policy() {
                 .is_some_and(|d| d.starts_with("valves: exit code 3")),
             "{s:?}"
         );
-        let order: Vec<&str> = s["processes"]["stop_order"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .filter_map(|v| v.as_str())
-            .collect();
+        let order = stop_order(&s);
         assert_eq!(
             order,
             [

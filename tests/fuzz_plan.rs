@@ -5,11 +5,10 @@
 //! plans and writes a complete record (exit 0) or is refused with the file named (exit 2):
 //! never a signal, never a partial or temporary folder. The slowest case is printed.
 
-use std::process::Command;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
-use float_tests::{bin, repo, Scratch};
+use float_tests::{left_behind, plan_within_a_gib, repo, Scratch};
 use proptest::prelude::*;
 
 /// The slowest case so far (ms), printed at the end of each.
@@ -116,25 +115,11 @@ proptest! {
         std::fs::write(&sc, scenario(&d)).unwrap();
         let out_dir = tmp.join("out");
         let t = Instant::now();
-        let out = Command::new("sh")
-            .arg("-c")
-            .arg("ulimit -v 1048576 && exec \"$0\" \"$@\"")
-            .arg(bin("float"))
-            .arg("plan")
-            .arg(&sc)
-            .arg("--out")
-            .arg(&out_dir)
-            .output()
-            .unwrap();
+        let out = plan_within_a_gib(&sc, &out_dir, &[]);
         let ms = t.elapsed().as_millis() as u64;
         let err = String::from_utf8_lossy(&out.stderr);
         prop_assert!(out.status.code().is_some(), "killed by a signal: {:?} {}", out.status, err);
-        let left: Vec<String> = std::fs::read_dir(&tmp.0)
-            .unwrap()
-            .flatten()
-            .map(|e| e.file_name().to_string_lossy().into_owned())
-            .filter(|n| n != "drawn.toml" && n != "out")
-            .collect();
+        let left = left_behind(&tmp.0, &["drawn.toml", "out"]);
         prop_assert!(left.is_empty(), "left behind: {:?}", left);
         match out.status.code() {
             Some(0) => {

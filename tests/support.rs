@@ -344,3 +344,60 @@ pub fn python() -> PathBuf {
     })
     .clone()
 }
+
+/// The rig's own five processes as a `[[process]]` list (recorder, actuator, supervisor,
+/// estimator, psd, each waited for on its health), with `boundary` (a program of the
+/// rig's own, or "" for none) as the plant: a list to which a test adds its drivers.
+pub fn own_process_list(boundary: &str) -> String {
+    let mut s = String::new();
+    for r in ["recorder", "actuator", "supervisor", "estimator", "psd"] {
+        s += &format!(
+            "[[process]]\nname = \"{r}\"\ncommand = \"{r}\"\nrole = \"{r}\"\n\
+             ready = \"float/{r}/health\"\n"
+        );
+    }
+    if !boundary.is_empty() {
+        s += &format!(
+            "[[process]]\nname = \"plant\"\ncommand = \"{boundary}\"\nrole = \"boundary\"\n"
+        );
+    }
+    s
+}
+
+/// The order `float up` stopped the processes in, from its `summary.toml`.
+pub fn stop_order(s: &toml::Table) -> Vec<String> {
+    s["processes"]["stop_order"]
+        .as_array()
+        .expect("summary.toml: processes.stop_order")
+        .iter()
+        .filter_map(|v| v.as_str().map(str::to_string))
+        .collect()
+}
+
+/// `float plan SCENARIO --out OUT EXTRA...` under a 1 GiB address-space limit
+/// (`ulimit -v` in the child's shell).
+pub fn plan_within_a_gib(scenario: &Path, out: &Path, extra: &[&str]) -> Output {
+    Command::new("sh")
+        .arg("-c")
+        .arg("ulimit -v 1048576 && exec \"$0\" \"$@\"")
+        .arg(bin("float"))
+        .arg("plan")
+        .arg(scenario)
+        .arg("--out")
+        .arg(out)
+        .args(extra)
+        .output()
+        .expect("run float plan")
+}
+
+/// The names in `dir` other than `keep`: what a command left behind.
+pub fn left_behind(dir: &Path, keep: &[&str]) -> Vec<String> {
+    std::fs::read_dir(dir)
+        .map(|d| {
+            d.flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| !keep.contains(&n.as_str()))
+                .collect()
+        })
+        .unwrap_or_default()
+}

@@ -569,6 +569,25 @@ impl TimingConfig {
     }
 }
 
+/// Reads an iceoryx2 config file as the rig takes it: parsed as iceoryx2 does, and
+/// refused (naming the field) where its limits are below the rig's own.
+pub fn read_iceoryx2_file(path: &Path) -> Result<iceoryx2::config::Config, ConfigError> {
+    let file = path.display().to_string();
+    let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+        file: file.clone(),
+        source,
+    })?;
+    let cfg = Domain::parse_config(&text).map_err(|msg| ConfigError::Parse {
+        file: file.clone(),
+        msg,
+    })?;
+    let problems = crate::rig::domain::below_rig_limits(&cfg);
+    if !problems.is_empty() {
+        return Err(ConfigError::Invalid { file, problems });
+    }
+    Ok(cfg)
+}
+
 /// The rig configuration.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -691,19 +710,7 @@ impl RigConfig {
                 beside
             }
         };
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(&path).map_err(|source| ConfigError::Read {
-            file: file.clone(),
-            source,
-        })?;
-        let cfg = Domain::parse_config(&text).map_err(|msg| ConfigError::Parse {
-            file: file.clone(),
-            msg,
-        })?;
-        let problems = crate::rig::domain::below_rig_limits(&cfg);
-        if !problems.is_empty() {
-            return Err(ConfigError::Invalid { file, problems });
-        }
+        let cfg = read_iceoryx2_file(&path)?;
         self.iceoryx2 = Some(path);
         Ok(cfg)
     }

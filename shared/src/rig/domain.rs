@@ -88,11 +88,6 @@ impl Domain {
         Ok(Self(base))
     }
 
-    /// The domain `prefix` with the rig's own limits ([`rig_defaults`]).
-    pub fn named(prefix: &str) -> Result<Self, DomainError> {
-        Self::new(rig_defaults(), prefix)
-    }
-
     /// Parses an iceoryx2 config file's text as iceoryx2 does (a partial file takes
     /// iceoryx2's defaults for the rest); the error names the field.
     pub fn parse_config(text: &str) -> Result<Config, String> {
@@ -130,7 +125,7 @@ mod tests {
         let d = Domain::new(base, "ft_x").unwrap();
         assert_eq!(d.name(), "ft_x");
         assert_eq!(d.config().defaults.publish_subscribe.max_subscribers, 3);
-        assert!(Domain::named("a/b").is_err());
+        assert!(Domain::new(rig_defaults(), "a/b").is_err());
     }
 
     #[test]

@@ -21,8 +21,8 @@ use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::{Duration, Instant};
 
-use anyhow::Context;
 use float_shared::rig::domain::{rig_defaults, Domain};
+use float_shared::rig::read_iceoryx2_file;
 use float_shared::rig::sys;
 use float_shared::rig::transport::RigNode;
 use float_shared::rig::WaitMode;
@@ -115,11 +115,7 @@ impl Args {
     /// bench's prefix.
     fn ipc_domain(&self) -> anyhow::Result<Domain> {
         let base = match &self.iceoryx2 {
-            Some(p) => {
-                let text = std::fs::read_to_string(p)
-                    .with_context(|| format!("reading {}", p.display()))?;
-                Domain::parse_config(&text).map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?
-            }
+            Some(p) => read_iceoryx2_file(p)?,
             None => rig_defaults(),
         };
         Ok(Domain::new(base, &self.domain)?)
