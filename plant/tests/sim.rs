@@ -481,6 +481,98 @@ fn valve_delays_give_the_expected_impulse() {
     }
 }
 
+/// `[plant.deviation]`: the emulated bodies carry the scaled masses and inertias (each
+/// unit by its own factor), and a pulse of a nozzle gives its scaled thrust over the
+/// deviated delays, `scale max_thrust (on + close' - open')`, all of it in the momentum.
+#[test]
+fn deviations_scale_masses_thrust_and_valve_delays() {
+    let sc = scenario();
+    let nominal = PlantSim::new(&sc, &rig()).unwrap().truth();
+    let mut dev = rig();
+    let d = &mut dev.plant.deviation;
+    d.mass_scale.robot = 1.2;
+    d.mass_scale.ms = 0.9;
+    d.mass_scale.as_ = 1.1;
+    d.mass_scale.workpieces = 1.05;
+    d.inertia_scale.robot = 0.8;
+    d.inertia_scale.ms = 1.3;
+    d.inertia_scale.as_ = 0.7;
+    d.inertia_scale.workpieces = 1.5;
+    d.thrust_scale = [0.5, 1.0, 1.0, 1.0, 1.0, 1.0, 1.3, 0.0];
+    d.valve_open_ms = 0.7;
+    d.valve_close_ms = -0.4;
+    assert!(dev.validate().is_empty(), "{:?}", dev.validate());
+    let names = body_names(&sc.model);
+    let t = PlantSim::new(&sc, &dev).unwrap().truth();
+    for (k, name) in names.iter().enumerate() {
+        let (ms, is) = match name.as_str() {
+            "MS" => (0.9, 1.3),
+            "AS" => (1.1, 0.7),
+            n if sc.model.workpieces.iter().any(|w| w.name == n) => (1.05, 1.5),
+            _ => (1.2, 0.8),
+        };
+        let (m0, i0) = (nominal.bodies[k][0], nominal.bodies[k][1]);
+        let (m1, i1) = (t.bodies[k][0], t.bodies[k][1]);
+        assert!(
+            (m1 - ms * m0).abs() <= 1e-12 * m0,
+            "{name}: mass {m1} vs {ms} x {m0}"
+        );
+        assert!(
+            (i1 - is * i0).abs() <= 1e-12 * i0,
+            "{name}: inertia {i1} vs {is} x {i0}"
+        );
+    }
+    let fmax = sc.model.robot.thruster_1.max_thrust;
+    let (open, close) = (
+        (dev.hardware.valve_open_ms + 0.7) * 1e-3,
+        (dev.hardware.valve_close_ms - 0.4) * 1e-3,
+    );
+    for (nozzle, scale) in [(0usize, 0.5), (6, 1.3), (7, 0.0)] {
+        let mut sim = PlantSim::new(&sc, &dev).unwrap();
+        let period = sim.period_s();
+        let truths = run(&mut sim, 4, |k| {
+            let mut v = no_thrust();
+            if k == 0 {
+                v.on_ns[nozzle] = 5_000_000;
+            }
+            (v, hold([0, 0], [0, 0]))
+        });
+        let mut impulse = DVec2::ZERO;
+        for t in &truths[1..] {
+            for k in 0..2 {
+                impulse += DVec2::new(t.thrust[k][0], t.thrust[k][1]) * period;
+            }
+        }
+        let want = scale * fmax * (0.005 + close - open);
+        let (p0, _, _) = totals(&truths[0]);
+        let (p1, _, _) = totals(truths.last().unwrap());
+        eprintln!(
+            "nozzle {nozzle} at {scale}: impulse {:.6e} N s, expected {want:.6e}",
+            impulse.length()
+        );
+        assert!((impulse.length() - want).abs() < 1e-9 * fmax, "{nozzle}");
+        assert!(
+            (p1 - p0 - impulse).length() < 1e-12,
+            "{nozzle}: momentum mismatch"
+        );
+    }
+    // Out of range: refused naming the key.
+    let mut bad = rig();
+    bad.plant.deviation.mass_scale.as_ = 0.1;
+    bad.plant.deviation.valve_close_ms = -5.0;
+    let p = bad.validate();
+    assert!(
+        p.iter()
+            .any(|m| m.starts_with("plant.deviation.mass_scale.AS")),
+        "{p:?}"
+    );
+    assert!(
+        p.iter()
+            .any(|m| m.starts_with("plant.deviation.valve_close_ms")),
+        "{p:?}"
+    );
+}
+
 /// Servo: a step of 0.5 rad in one joint's setpoint is tracked within the limits: the
 /// reference moves at `max_rate`, the torque never exceeds `max_torque`, the joint rate
 /// stays near `max_rate`, the joint settles on the setpoint; the other joints (held at

@@ -21,6 +21,7 @@ pub mod primitives;
 pub mod psd;
 pub mod records;
 pub mod rig;
+pub mod rng;
 pub mod scenario;
 pub mod tomlpath;
 pub mod wire;

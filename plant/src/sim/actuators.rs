@@ -202,7 +202,10 @@ impl PlantSim {
 
     /// Applies this period's valve timings from `t0`.
     pub(super) fn apply_valve_command(&mut self, valves: &ValveCommand, t0: f64, period: f64) {
-        let (d_open, d_close) = (self.hw.valve_open_ms * 1e-3, self.hw.valve_close_ms * 1e-3);
+        // The facility's delays, plus how the emulated valves deviate from them.
+        let dev = &self.cfg.deviation;
+        let d_open = (self.hw.valve_open_ms + dev.valve_open_ms).max(0.0) * 1e-3;
+        let d_close = (self.hw.valve_close_ms + dev.valve_close_ms).max(0.0) * 1e-3;
         for (v, &on_ns) in self.valves.iter_mut().zip(valves.on_ns.iter()) {
             let on = (on_ns as f64 * 1e-9).min(period);
             v.command(t0, on, period, d_open, d_close);
@@ -217,7 +220,8 @@ impl PlantSim {
             let dirs = th.nozzle_directions();
             for (i, d) in dirs.iter().enumerate() {
                 let frac = self.valves[4 * k + i].open_time(ta, tb) / h;
-                f0[k] += *d * (th.max_thrust * frac);
+                let thrust = th.max_thrust * self.cfg.deviation.thrust_scale[4 * k + i];
+                f0[k] += *d * (thrust * frac);
             }
         }
         f0
@@ -331,11 +335,13 @@ impl PlantSim {
     }
 
     /// Mean thrust of each nozzle over the last tick (N), `n1..n8`: the valve's open time
-    /// over the period times its thruster's thrust.
+    /// over the period times the nozzle's thrust (its thruster's, times its
+    /// `[plant.deviation] thrust_scale`).
     pub fn nozzle_thrust(&self) -> [f64; NOZZLES] {
         let period = self.period_s();
         let th = self.model.robot.thrusters();
-        std::array::from_fn(|i| self.nozzle_open_s[i] / period * th[i / 4].max_thrust)
+        let scale = &self.cfg.deviation.thrust_scale;
+        std::array::from_fn(|i| self.nozzle_open_s[i] / period * th[i / 4].max_thrust * scale[i])
     }
 
     /// Whether the servos hold the joints (the safe state of the motion board).

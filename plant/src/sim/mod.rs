@@ -61,6 +61,9 @@
 //!   its thruster's point, fixed in F0; a physics step applies the time average over the
 //!   step (exact impulse for the step). `Truth.thrust` is the period's average force per
 //!   thruster in F.
+//! - **Deviations** (`[plant.deviation]`): the emulated facility may differ from the
+//!   scenario's model the controllers use: every unit's mass and inertia scaled, each
+//!   nozzle's thrust scaled, valve delays longer or shorter than `[hardware]` says.
 //! - **Prismatic joints**: command 0 up, 1 down; the end-effector moves over
 //!   `prismatic_s`; `EncoderFrame.prismatic` is 1 only when fully down.
 //! - **Grippers**: command 0 open, 1 closed; the reported state follows the command
@@ -143,7 +146,7 @@ pub use observe::PhysicsStep;
 use float_shared::geom::{rotate, Pose, Twist};
 use float_shared::kinematics::{body_frames, RobotInertia, NB, NJ};
 use float_shared::model::{ArmId, MassProps, Model, TableId};
-use float_shared::rig::{HardwareConfig, PlantConfig, RigConfig};
+use float_shared::rig::{Deviation, HardwareConfig, PlantConfig, RigConfig};
 use float_shared::scenario::Scenario;
 use float_shared::wire::{ServoCommand, ValveCommand, MAX_BODIES, NOZZLES};
 use float_shared::world::{Owner, RobotState, TableState, World};
@@ -279,6 +282,29 @@ fn check_rig_and_world(rig: &RigConfig, model: &Model, world: &World) -> Result<
     Ok(())
 }
 
+/// The facility as emulated: the scenario's model with the masses and inertias of
+/// `[plant.deviation]` (the controllers keep the scenario's).
+fn deviated(model: &Model, dev: &Deviation) -> Model {
+    let mut m = model.clone();
+    let (ms, is) = (&dev.mass_scale, &dev.inertia_scale);
+    let r = &mut m.robot;
+    r.base.mass *= ms.robot;
+    r.base.inertia *= is.robot;
+    for link in r.arm_a.links.iter_mut().chain(r.arm_b.links.iter_mut()) {
+        link.mass *= ms.robot;
+        link.inertia *= is.robot;
+    }
+    for (t, (sm, si)) in m.tables.iter_mut().zip([(ms.ms, is.ms), (ms.as_, is.as_)]) {
+        t.mass *= sm;
+        t.inertia *= si;
+    }
+    for w in &mut m.workpieces {
+        w.mass *= ms.workpieces;
+        w.inertia *= is.workpieces;
+    }
+    m
+}
+
 /// `phi1 = (1 - e^{-d t}) / d` and `phi2 = (t - phi1) / d`, with their limits at `d = 0`.
 fn drag_factors(d: f64, t: f64) -> (f64, f64) {
     let x = d * t;
@@ -309,7 +335,7 @@ impl PlantSim {
         world: World,
     ) -> Result<Self, SimError> {
         check_rig_and_world(rig, &scenario.model, &world)?;
-        let model = scenario.model.clone();
+        let model = deviated(&scenario.model, &rig.plant.deviation);
         let h = 1.0 / rig.physics_rate_hz;
         let p = &rig.plant;
         let [tx, ty] = p.tilt_deg;

@@ -114,6 +114,29 @@ enum Cmd {
         #[arg(long, value_parser = clap::value_parser!(u8).range(0..=99))]
         fifo: Option<u8>,
     },
+    /// Monte-Carlo campaign: N lockstep runs of the rig, as many at once as --jobs, each
+    /// with its own seed and the values its [campaign] section draws (mass and inertia
+    /// errors, thrust spread, valve delays, PSD noise and calibration, drag, tilt); writes
+    /// a row per run, the success rate with its confidence interval, and plots.
+    /// Interrupted, it keeps the finished runs; run again, it continues.
+    Campaign {
+        /// Rig configuration with a [campaign] section. Default: config/rig.toml.
+        #[arg(default_value = "config/rig.toml")]
+        rig: PathBuf,
+        /// Runs. Default: the section's runs (100).
+        #[arg(long)]
+        runs: Option<usize>,
+        /// Runs at once. Default: the CPUs this process may use.
+        #[arg(long)]
+        jobs: Option<usize>,
+        /// Campaign folder: an earlier campaign of the same rig file there is continued.
+        /// Default: runs/campaign-<rig file name>.
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// No line per run.
+        #[arg(long)]
+        quiet: bool,
+    },
     /// Fit the PSD calibration: from measured points (CSV `x,y,v1,v2,v3,v4`) or, with
     /// --synthesize, from the emulated sensor of a rig (a bulb on a grid of known points).
     Calibrate {
@@ -267,6 +290,19 @@ fn main() -> ExitCode {
             synthesize,
             out,
         } => cmd_calibrate(&rig, points.as_deref(), synthesize, out.as_deref()),
+        Cmd::Campaign {
+            rig,
+            runs,
+            jobs,
+            out,
+            quiet,
+        } => cmd_campaign(float_processes::tools::campaign::CampaignOptions {
+            rig,
+            runs,
+            jobs,
+            out,
+            quiet,
+        }),
         Cmd::Export { mcap, out } => cmd_export(&mcap, out.as_deref()).map(|_| ()),
         Cmd::Plot { dir } => cmd_plot(&dir),
     };
@@ -521,5 +557,30 @@ fn cmd_bench(
     let prepared = bench::prepare(&opts).map_err(bad_input)?;
     float_shared::rig::sys::install_termination_handler();
     bench::run(&prepared).map_err(|e| runtime(format!("{e:#}")))?;
+    Ok(())
+}
+
+fn cmd_campaign(opts: float_processes::tools::campaign::CampaignOptions) -> Result<(), Failure> {
+    use float_processes::tools::campaign::{self, CampaignError};
+    let prepared = campaign::prepare(&opts).map_err(|e| match e {
+        CampaignError::Folder(f) => folder_failure(f),
+        e => bad_input(e),
+    })?;
+    float_shared::rig::sys::install_termination_handler();
+    let f = campaign::run(&prepared).map_err(|e| runtime(format!("{e:#}")))?;
+    say!("{}", f.text);
+    say!(
+        "results.csv, summary.toml, histograms.svg/png and success.svg/png in {}",
+        f.dir.display()
+    );
+    if f.interrupted {
+        return Err(Failure {
+            code: 130,
+            msg: format!(
+                "interrupted: {} of {} runs finished; run the same command again to continue",
+                f.finished, f.runs
+            ),
+        });
+    }
     Ok(())
 }

@@ -28,6 +28,9 @@ pub enum Kind {
     Run,
     /// `float bench`'s folder.
     Bench,
+    /// `float campaign`'s folder: continued, never emptied, by a later campaign of the
+    /// same rig ([`open_to_continue`]).
+    Campaign,
 }
 
 impl Kind {
@@ -37,6 +40,7 @@ impl Kind {
             Kind::Plan => "plan",
             Kind::Run => "run",
             Kind::Bench => "bench",
+            Kind::Campaign => "campaign",
         }
     }
 
@@ -56,7 +60,7 @@ impl Kind {
                 "rates.svg",
                 "rates.png",
             ],
-            Kind::Run | Kind::Bench => &[],
+            Kind::Run | Kind::Bench | Kind::Campaign => &[],
         }
     }
 }
@@ -251,6 +255,18 @@ pub fn create_in_place(path: &Path, kind: Kind) -> Result<PathBuf, FolderError> 
     }
     std::fs::create_dir_all(&abs).map_err(|e| io(&abs, e))?;
     write_marker(&abs, kind)?;
+    Ok(abs)
+}
+
+/// Opens the folder `path` for a record of `kind` that goes on where an earlier one
+/// stopped (a campaign), after [`check`]: an earlier record of that kind is kept as it
+/// is; a missing folder is created with its marker. Returns the folder's absolute path.
+pub fn open_to_continue(path: &Path, kind: Kind) -> Result<PathBuf, FolderError> {
+    let abs = check(path, kind)?;
+    std::fs::create_dir_all(&abs).map_err(|e| io(&abs, e))?;
+    if !abs.join(MARKER).exists() {
+        write_marker(&abs, kind)?;
+    }
     Ok(abs)
 }
 

@@ -173,6 +173,120 @@ pub struct PlantConfig {
     /// `realtime`, every valve closes and the joints hold (as a valve driver with a
     /// hardware watchdog does). Default 2.
     pub command_timeout_periods: u32,
+    /// How the emulated facility differs from the model the controllers use
+    /// (`[plant.deviation]`): mass and inertia errors, thrust spread, valve delays.
+    /// Default: none.
+    pub deviation: Deviation,
+}
+
+/// Scale factors of each unit's mass or inertia (`{ robot = 1.0, MS = 1.0, AS = 1.0,
+/// workpieces = 1.0 }`); the robot's scales its base and all its links.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct UnitScales {
+    /// The robot (base and links). Default 1.
+    pub robot: f64,
+    /// The material table. Default 1.
+    #[serde(rename = "MS")]
+    pub ms: f64,
+    /// The assembly table. Default 1.
+    #[serde(rename = "AS")]
+    pub as_: f64,
+    /// Every workpiece. Default 1.
+    pub workpieces: f64,
+}
+
+impl Default for UnitScales {
+    fn default() -> Self {
+        Self {
+            robot: 1.0,
+            ms: 1.0,
+            as_: 1.0,
+            workpieces: 1.0,
+        }
+    }
+}
+
+impl UnitScales {
+    /// The scales with their keys, in the order above.
+    pub fn named(&self) -> [(&'static str, f64); 4] {
+        [
+            ("robot", self.robot),
+            ("MS", self.ms),
+            ("AS", self.as_),
+            ("workpieces", self.workpieces),
+        ]
+    }
+}
+
+/// What the emulated facility has that the scenario's model, which every controller
+/// uses, does not: the plant simulates the scaled masses and inertias, each nozzle's
+/// thrust times its scale, and valve delays of `[hardware]` plus the extra given here. The
+/// default deviates in nothing. A Monte-Carlo campaign (`float campaign`) draws these.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct Deviation {
+    /// Mass of each unit, as a factor of the scenario's. Default 1.
+    pub mass_scale: UnitScales,
+    /// Inertia of each unit about its centre of mass, as a factor of the scenario's.
+    /// Default 1.
+    pub inertia_scale: UnitScales,
+    /// Thrust of each nozzle `n1..n8` as a factor of its thruster's `max_thrust`
+    /// (0: a nozzle that gives nothing). Default 1.
+    pub thrust_scale: [f64; 8],
+    /// Extra valve opening delay over `[hardware] valve_open_ms` (ms, may be negative;
+    /// the sum stays >= 0). Default 0.
+    pub valve_open_ms: f64,
+    /// Extra valve closing delay over `[hardware] valve_close_ms` (ms, likewise).
+    /// Default 0.
+    pub valve_close_ms: f64,
+}
+
+impl Default for Deviation {
+    fn default() -> Self {
+        Self {
+            mass_scale: UnitScales::default(),
+            inertia_scale: UnitScales::default(),
+            thrust_scale: [1.0; 8],
+            valve_open_ms: 0.0,
+            valve_close_ms: 0.0,
+        }
+    }
+}
+
+impl Deviation {
+    /// The problems of these deviations on the facility `hw`, as `path: message`.
+    pub fn validate(&self, hw: &HardwareConfig, out: &mut Vec<String>) {
+        for (what, scales) in [
+            ("mass_scale", &self.mass_scale),
+            ("inertia_scale", &self.inertia_scale),
+        ] {
+            for (k, v) in scales.named() {
+                if !v.is_finite() || !(0.5..=2.0).contains(&v) {
+                    out.push(format!(
+                        "plant.deviation.{what}.{k}: must be within 0.5 to 2 (got {v})"
+                    ));
+                }
+            }
+        }
+        for (i, v) in self.thrust_scale.iter().enumerate() {
+            if !v.is_finite() || !(0.0..=2.0).contains(v) {
+                out.push(format!(
+                    "plant.deviation.thrust_scale[{i}]: must be within 0 to 2 (got {v})"
+                ));
+            }
+        }
+        for (key, extra, base) in [
+            ("valve_open_ms", self.valve_open_ms, hw.valve_open_ms),
+            ("valve_close_ms", self.valve_close_ms, hw.valve_close_ms),
+        ] {
+            if !extra.is_finite() || base + extra < 0.0 {
+                out.push(format!(
+                    "plant.deviation.{key}: hardware.{key} + this must be >= 0 (got {base} + {extra})"
+                ));
+            }
+        }
+    }
 }
 
 impl Default for PlantConfig {
@@ -185,6 +299,7 @@ impl Default for PlantConfig {
             servo: Servo::default(),
             psd: PsdOptics::default(),
             command_timeout_periods: 2,
+            deviation: Deviation::default(),
         }
     }
 }
@@ -664,6 +779,10 @@ pub struct RigConfig {
     /// runs. Default none.
     #[serde(default, rename = "fault")]
     pub faults: Vec<Fault>,
+    /// A Monte-Carlo campaign over this rig (`[campaign]`, for `float campaign`; `float
+    /// up` ignores it). Default none.
+    #[serde(default)]
+    pub campaign: Option<super::campaign::CampaignConfig>,
     /// The folder the rig file is in (set when loaded), to resolve relative paths.
     #[serde(skip)]
     pub base_dir: PathBuf,
@@ -677,11 +796,18 @@ impl RigConfig {
             file: file.clone(),
             source,
         })?;
-        let mut cfg: RigConfig = toml::from_str(&text).map_err(|e| ConfigError::Parse {
+        Self::from_text(&text, &file, path.parent().unwrap_or(Path::new("")))
+    }
+
+    /// Reads and validates the text of a rig file named `file` (in messages) whose
+    /// relative paths are relative to `base_dir`, as [`from_file`](Self::from_file).
+    pub fn from_text(text: &str, file: &str, base_dir: &Path) -> Result<Self, ConfigError> {
+        let file = file.to_string();
+        let mut cfg: RigConfig = toml::from_str(text).map_err(|e| ConfigError::Parse {
             file: file.clone(),
-            msg: crate::tomlpath::describe(&text, &e),
+            msg: crate::tomlpath::describe(text, &e),
         })?;
-        cfg.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        cfg.base_dir = base_dir.to_path_buf();
         let base = cfg.read_iceoryx2_config()?;
         if cfg.domain.is_empty() {
             cfg.domain = base.global.prefix.to_string();
@@ -843,6 +969,7 @@ impl RigConfig {
         nonneg(h.valve_close_ms, "hardware.valve_close_ms", &mut out);
         pos(h.prismatic_s, "hardware.prismatic_s", &mut out);
         nonneg(h.psd_noise, "hardware.psd_noise", &mut out);
+        p.deviation.validate(h, &mut out);
         if p.command_timeout_periods == 0 {
             out.push("plant.command_timeout_periods: must be >= 1".into());
         }
@@ -947,6 +1074,9 @@ impl RigConfig {
         }
         if let Err(e) = t.placement.resolve(&crate::rig::sys::allowed_cpus()) {
             out.push(format!("timing.placement: {e}"));
+        }
+        if let Some(c) = &self.campaign {
+            out.extend(c.validate());
         }
         out
     }
