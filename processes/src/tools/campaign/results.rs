@@ -266,13 +266,38 @@ pub struct Spread {
     pub max: f64,
 }
 
-/// How strongly a drawn value goes with a run's margin.
+/// How strongly a drawn value goes with a run's failure and with its margin.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Influence {
     /// The drawn value's column.
     pub parameter: String,
-    /// Spearman's rank correlation with the margin (-1 to 1).
-    pub rank_correlation: f64,
+    /// Spearman's rank correlation with failing (1 failed, 0 met the strategy), over the
+    /// finished runs (-1 to 1; NaN when every run ended alike).
+    pub with_failure: f64,
+    /// Spearman's rank correlation with not completing the scenario (1: not `done`),
+    /// over the finished runs (NaN when every run ended alike).
+    pub with_incomplete: f64,
+    /// Spearman's rank correlation with the margin, over the runs with one.
+    pub with_margin: f64,
+}
+
+impl Influence {
+    /// The correlation that says most, and with what: with failing when some runs
+    /// failed and some did not, else with not completing, else with the margin.
+    pub fn strongest(&self) -> (&'static str, f64) {
+        if self.with_failure.is_finite() {
+            ("failing", self.with_failure)
+        } else if self.with_incomplete.is_finite() {
+            ("not completing", self.with_incomplete)
+        } else {
+            ("the margin", self.with_margin)
+        }
+    }
+
+    /// The value of [`strongest`](Self::strongest).
+    pub fn strength(&self) -> f64 {
+        self.strongest().1
+    }
 }
 
 /// `summary.toml` of a campaign.
@@ -296,7 +321,8 @@ pub struct CampaignSummary {
     pub failed_on: BTreeMap<String, usize>,
     /// The figures over the finished runs.
     pub spread: BTreeMap<String, Spread>,
-    /// The drawn values by the strength of their rank correlation with the margin,
+    /// The drawn values by the strength of their rank correlation with failing (or,
+    /// when no run met the strategy, with not completing; or with the margin),
     /// strongest first.
     pub influence: Vec<Influence>,
     /// What limits the success rate, in a sentence.
@@ -412,23 +438,35 @@ pub fn summarize(
     }
     let judged: Vec<&RunResult> = rows.iter().filter(|r| r.margin.is_finite()).collect();
     let margins: Vec<f64> = judged.iter().map(|r| r.margin).collect();
+    let failed: Vec<f64> = rows
+        .iter()
+        .map(|r| f64::from(u8::from(!r.success)))
+        .collect();
+    let incomplete: Vec<f64> = rows
+        .iter()
+        .map(|r| f64::from(u8::from(r.outcome != "done")))
+        .collect();
     let mut influence: Vec<Influence> = columns
         .iter()
         .enumerate()
         .map(|(i, c)| Influence {
             parameter: c.clone(),
-            rank_correlation: spearman(
+            with_failure: spearman(
+                &rows.iter().map(|r| r.values[i]).collect::<Vec<_>>(),
+                &failed,
+            ),
+            with_incomplete: spearman(
+                &rows.iter().map(|r| r.values[i]).collect::<Vec<_>>(),
+                &incomplete,
+            ),
+            with_margin: spearman(
                 &judged.iter().map(|r| r.values[i]).collect::<Vec<_>>(),
                 &margins,
             ),
         })
-        .filter(|i| i.rank_correlation.is_finite())
+        .filter(|i| i.strength().is_finite())
         .collect();
-    influence.sort_by(|a, b| {
-        b.rank_correlation
-            .abs()
-            .total_cmp(&a.rank_correlation.abs())
-    });
+    influence.sort_by(|a, b| b.strength().abs().total_cmp(&a.strength().abs()));
     let limit = limit_sentence(finished, success, &failed_on, &influence, &sp);
     CampaignSummary {
         rig: rig.to_string(),
@@ -450,7 +488,8 @@ pub fn summarize(
 }
 
 /// What limits the success rate: the criterion most runs failed on, and the drawn value
-/// that goes most with the margin (only when the correlation is clear, |rho| >= 0.3).
+/// that goes most with failing (or with the margin), only when the correlation is clear
+/// (|rho| >= 0.3).
 fn limit_sentence(
     finished: usize,
     success: usize,
@@ -471,14 +510,16 @@ fn limit_sentence(
             finished - success
         ),
     };
+    let what = influence.first().map_or("the margin", |i| i.strongest().0);
     match influence.first() {
-        Some(i) if i.rank_correlation.abs() >= 0.3 => {
+        Some(i) if i.strength().abs() >= 0.3 => {
             s += &format!(
-                "; the margin goes most with {} (rank correlation {:+.2})",
-                i.parameter, i.rank_correlation
+                "; {what} goes most with {} (rank correlation {:+.2})",
+                i.parameter,
+                i.strength()
             )
         }
-        _ => s += "; no drawn value goes clearly with the margin (|rank correlation| < 0.3)",
+        _ => s += &format!("; no drawn value goes clearly with {what} (|rank correlation| < 0.3)"),
     }
     s
 }
