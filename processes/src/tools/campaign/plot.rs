@@ -151,6 +151,7 @@ where
         chart
             .configure_mesh()
             .y_desc("runs")
+            .y_label_formatter(&|v| format!("{v:.0}"))
             .label_style((FONT, 12.0))
             .axis_desc_style((FONT, 13.0))
             .draw()?;
