@@ -124,6 +124,11 @@ fn a_campaign_draws_runs_judges_and_continues() {
             let v = num(row, &format!("plant.deviation.thrust_scale[{k}]"));
             assert_eq!(dev["thrust_scale"][k].as_float(), Some(v));
         }
+        assert_eq!(
+            run_rig["seed"].as_integer().map(|v| v.to_string()),
+            Some(row["seed"].clone()),
+            "the seed in results.csv is the run's"
+        );
         let drag = num(row, "plant.drag");
         assert!((0.0..0.002).contains(&drag));
         assert_eq!(run_rig["plant"]["drag"].as_float(), Some(drag));

@@ -169,9 +169,9 @@ impl CampaignConfig {
         out
     }
 
-    /// The sensor-noise seed of run `run`.
+    /// The sensor-noise seed of run `run` (below 2^63: a TOML integer holds it).
     pub fn run_seed(&self, run: usize) -> u64 {
-        self.stream(run, "seed")
+        self.stream(run, "seed") >> 1
     }
 
     /// The seed of the draws of `key` in run `run`: independent of the other keys.
@@ -220,7 +220,7 @@ pub fn run_rig(
     absolute_paths(&mut t, rig);
     t.insert(
         "seed".into(),
-        toml::Value::Integer(cfg.run_seed(run) as i64 & i64::MAX),
+        toml::Value::Integer(i64::try_from(cfg.run_seed(run)).unwrap_or(i64::MAX)),
     );
     t.insert("domain".into(), toml::Value::String(domain.into()));
     let draws = cfg.draws(run);
