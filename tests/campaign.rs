@@ -1,9 +1,10 @@
 //! `float campaign` end to end: real `float up` runs (the real processes over real
 //! iceoryx2 services, each run in its own domain), on the L assembly's first pickup and
-//! the self motion after it (31 s simulated). Checked from the files: the drawn values reach the plant (the masses in
-//! the run's `bodies.csv`), the verdict of each run is recomputed from its summary, an
-//! interrupted campaign keeps its finished runs and a rerun finishes only the rest, and
-//! bad input is refused before anything is written or started.
+//! the self motion after it (31 s simulated). Checked from the files: the drawn values
+//! reach the plant (the masses in the run's `bodies.csv`), the verdict of each run is
+//! recomputed from its summary, an interrupted campaign keeps its finished runs and a
+//! rerun finishes only the rest (and a run whose summary was torn, with the same figures:
+//! lockstep), and bad input is refused before anything is written or started.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -264,56 +265,76 @@ fn an_interrupted_campaign_keeps_its_finished_runs_and_a_rerun_finishes_the_rest
     let kept = results(&out);
     assert!(!kept.is_empty() && kept.len() < 4, "{} rows", kept.len());
     assert!(kept.iter().all(|row| row["outcome"] != "interrupted"));
-    // The interrupted run left a run folder that says so; it is run again.
+    // The interrupted run left a run folder that says so; it is run again, and so is a
+    // finished run whose summary was torn (as by a kill of its float up mid-write).
+    let summary_0 = out.join("runs/0000/summary.toml");
+    let whole = std::fs::read_to_string(&summary_0).unwrap();
+    std::fs::write(&summary_0, &whole[..whole.len() / 2]).unwrap();
     let o = campaign(&[r.rig.to_str().unwrap(), "--out", out.to_str().unwrap()]);
     assert!(o.status.success(), "{}", text(&o));
-    let said = format!("{} finished before, {} to run", kept.len(), 4 - kept.len());
+    let said = format!(
+        "{} finished before, {} to run",
+        kept.len() - 1,
+        5 - kept.len()
+    );
     assert!(text(&o).contains(&said), "{said} not in {}", text(&o));
     let all = results(&out);
     assert_eq!(all.len(), 4);
-    assert_eq!(all[..kept.len()], kept[..]);
+    // Lockstep: run 0 again gives the same figures (only its wall time differs).
+    for k in [
+        "margin",
+        "ms_rate_err_mmps",
+        "capture_mm",
+        "valve_s",
+        "seed",
+    ] {
+        assert_eq!(all[0][k], kept[0][k], "run 0 again: {k}");
+    }
+    assert_eq!(all[1..kept.len()], kept[1..]);
 }
 
 #[test]
 fn bad_campaigns_are_refused_before_anything_is_written() {
-    let cases: [(&str, String, &str); 5] = [
+    // (what, clock, the campaign section, what the message says)
+    let cases = [
         (
             "unknown key",
+            "lockstep",
             CAMPAIGN.replace("plant.drag", "plant.dragg"),
             "plant.dragg: TOML parse error",
         ),
         (
             "draws out of range",
+            "lockstep",
             CAMPAIGN.replace("uniform = [0.0, 0.002]", "uniform = [-1.0, -0.5]"),
             "plant.drag: must be finite and >= 0",
         ),
         (
             "a section as a key",
+            "lockstep",
             CAMPAIGN.replace("\"plant.drag\"", "\"plant.servo\""),
-            "plant.servo",
+            "plant.servo: TOML parse error",
         ),
         (
             "two distributions",
+            "lockstep",
             CAMPAIGN.replace("{ uniform", "{ normal = [0.0, 1.0], uniform"),
             "give exactly one of normal and uniform",
         ),
         (
             "realtime",
-            CAMPAIGN.to_string() + "\n",
+            "realtime",
+            CAMPAIGN.to_string(),
             "a campaign runs in lockstep",
         ),
     ];
-    for (i, (what, extra, want)) in cases.iter().enumerate() {
-        let r = if *what == "realtime" {
-            TestRig::new(
-                TMP,
-                &format!("campaign-bad{i}"),
-                &format!("clock = \"realtime\"\n{extra}"),
-                Some(&short_scenario()),
-            )
-        } else {
-            rig(&format!("campaign-bad{i}"), extra)
-        };
+    for (i, (what, clock, section, want)) in cases.iter().enumerate() {
+        let r = TestRig::new(
+            TMP,
+            &format!("campaign-bad{i}"),
+            &format!("clock = {clock:?}\n{section}"),
+            Some(&short_scenario()),
+        );
         let out: PathBuf = r.dir.join("c");
         let o = campaign(&[r.rig.to_str().unwrap(), "--out", out.to_str().unwrap()]);
         assert_eq!(o.status.code(), Some(2), "{what}: {}", text(&o));

@@ -202,10 +202,11 @@ impl PlantSim {
 
     /// Applies this period's valve timings from `t0`.
     pub(super) fn apply_valve_command(&mut self, valves: &ValveCommand, t0: f64, period: f64) {
-        // The facility's delays, plus how the emulated valves deviate from them.
+        // The facility's delays, plus how the emulated valves deviate from them (>= 0:
+        // the rig's validation, which `PlantSim::new` runs, refuses less).
         let dev = &self.cfg.deviation;
-        let d_open = (self.hw.valve_open_ms + dev.valve_open_ms).max(0.0) * 1e-3;
-        let d_close = (self.hw.valve_close_ms + dev.valve_close_ms).max(0.0) * 1e-3;
+        let d_open = (self.hw.valve_open_ms + dev.valve_open_ms) * 1e-3;
+        let d_close = (self.hw.valve_close_ms + dev.valve_close_ms) * 1e-3;
         for (v, &on_ns) in self.valves.iter_mut().zip(valves.on_ns.iter()) {
             let on = (on_ns as f64 * 1e-9).min(period);
             v.command(t0, on, period, d_open, d_close);

@@ -49,6 +49,18 @@ pub struct CampaignConfig {
     pub vary: BTreeMap<String, Draw>,
 }
 
+impl Default for CampaignConfig {
+    /// The section's defaults: nothing drawn (only the sensor noise's seed varies).
+    fn default() -> Self {
+        Self {
+            seed: d_seed(),
+            max_wall_s: d_wall(),
+            runs: d_runs(),
+            vary: BTreeMap::new(),
+        }
+    }
+}
+
 fn d_seed() -> u64 {
     1
 }

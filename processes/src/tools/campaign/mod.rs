@@ -28,7 +28,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-use anyhow::{bail, Context};
+use anyhow::Context;
 use float_shared::records::folder::{self, FolderError, Kind};
 use float_shared::rig::campaign::{self, CampaignConfig};
 use float_shared::rig::sys::{self, Signal};
@@ -76,6 +76,8 @@ pub struct Prepared {
     jobs: usize,
     dir: PathBuf,
     quiet: bool,
+    /// Each run's drawn values, in the order of `cfg.columns()`.
+    draws: Vec<Vec<f64>>,
 }
 
 /// How a campaign ended.
@@ -87,8 +89,6 @@ pub struct Finished {
     pub finished: usize,
     /// Runs asked for.
     pub runs: usize,
-    /// Runs this invocation started.
-    pub started: usize,
     /// Interrupted before every run finished.
     pub interrupted: bool,
     /// The summary, as printed.
@@ -125,9 +125,7 @@ pub fn prepare(opts: &CampaignOptions) -> Result<Prepared, CampaignError> {
             "{file}: boundary.source: a campaign runs on the emulated plant (\"plant\")"
         )));
     }
-    let cfg = rig.campaign.clone().unwrap_or_else(|| {
-        toml::from_str("").expect("an empty [campaign] section has every default")
-    });
+    let cfg = rig.campaign.clone().unwrap_or_default();
     let runs = opts.runs.unwrap_or(cfg.runs);
     if runs == 0 || runs > 9999 {
         return Err(input(format!("--runs: 1 to 9999 (got {runs})")));
@@ -154,7 +152,7 @@ pub fn prepare(opts: &CampaignOptions) -> Result<Prepared, CampaignError> {
         }
     }
     // Every run's rig file is made and checked before anything is written or started.
-    let mut rigs = Vec::with_capacity(runs);
+    let (mut rigs, mut draws) = (Vec::with_capacity(runs), Vec::with_capacity(runs));
     for i in 0..runs {
         let domain = format!("fc{}r{i}_", std::process::id());
         let r = campaign::run_rig(&source, &rig, &cfg, i, &domain)
@@ -167,6 +165,7 @@ pub fn prepare(opts: &CampaignOptions) -> Result<Prepared, CampaignError> {
             ))
         })?;
         rigs.push(r.text);
+        draws.push(r.draws.into_iter().flat_map(|(_, v)| v).collect());
     }
     let dir = folder::open_to_continue(&out, Kind::Campaign)?;
     std::fs::write(&before, &identity).map_err(|e| input(format!("{}: {e}", before.display())))?;
@@ -186,6 +185,7 @@ pub fn prepare(opts: &CampaignOptions) -> Result<Prepared, CampaignError> {
         jobs,
         dir,
         quiet: opts.quiet,
+        draws,
     })
 }
 
@@ -207,8 +207,7 @@ struct Running {
 /// Runs what is not finished, then writes the results, the summary and the plots.
 pub fn run(p: &Prepared) -> anyhow::Result<Finished> {
     let columns = p.cfg.columns();
-    let values =
-        |i: usize| -> Vec<f64> { p.cfg.draws(i).into_iter().flat_map(|(_, v)| v).collect() };
+    let values = |i: usize| p.draws[i].clone();
     let latch = p.rig.plant.latch_tolerance;
     let mut done: Vec<Option<RunResult>> = (0..p.runs)
         .map(|i| results::read_run(i, &run_dir(&p.dir, i), values(i), latch))
@@ -229,9 +228,7 @@ pub fn run(p: &Prepared) -> anyhow::Result<Finished> {
     let exe = std::env::current_exe().context("cannot find the float binary")?;
     let mut queue = todo.iter().copied();
     let mut running: Vec<Running> = Vec::new();
-    let mut started = 0usize;
     let mut interrupted = false;
-    let t0 = Instant::now();
     loop {
         if sys::termination_requested() && !interrupted {
             interrupted = true;
@@ -246,7 +243,6 @@ pub fn run(p: &Prepared) -> anyhow::Result<Finished> {
                 child: start(&exe, p, i)?,
                 started: Instant::now(),
             });
-            started += 1;
         }
         if running.is_empty() {
             break;
@@ -268,9 +264,6 @@ pub fn run(p: &Prepared) -> anyhow::Result<Finished> {
                 );
             }
             done[r.run] = res;
-        }
-        if interrupted && t0.elapsed() > Duration::from_secs(24 * 3600) {
-            bail!("runs did not stop");
         }
     }
     let rows: Vec<RunResult> = done.into_iter().flatten().collect();
@@ -294,7 +287,6 @@ pub fn run(p: &Prepared) -> anyhow::Result<Finished> {
         dir: p.dir.clone(),
         finished: rows.len(),
         runs: p.runs,
-        started,
         interrupted,
         text: summary_text(&summary),
     })

@@ -11,6 +11,7 @@ use plotters::element::DashedPathElement;
 use plotters::prelude::*;
 
 use super::results::RunResult;
+use crate::tools::plot::svg_and_png;
 
 const FONT: &str = "sans-serif";
 const BAR: RGBColor = RGBColor(31, 119, 180);
@@ -62,40 +63,20 @@ pub fn plot(
         320 * columns.len().max(1).div_ceil(per_row) as u32 + 50,
     );
     let mut out = Vec::new();
-    let svg = dir.join("histograms.svg");
-    draw_histograms(
-        SVGBackend::new(&svg, hist_size).into_drawing_area(),
-        title,
-        rows,
-    )
-    .with_context(|| format!("cannot write {}", svg.display()))?;
-    let png = dir.join("histograms.png");
-    draw_histograms(
-        BitMapBackend::new(&png, hist_size).into_drawing_area(),
-        title,
-        rows,
-    )
-    .with_context(|| format!("cannot write {}", png.display()))?;
-    out.extend([svg, png]);
-    let svg = dir.join("success.svg");
-    draw_success(
-        SVGBackend::new(&svg, success_size).into_drawing_area(),
-        title,
-        columns,
-        rows,
-        per_row,
-    )
-    .with_context(|| format!("cannot write {}", svg.display()))?;
-    let png = dir.join("success.png");
-    draw_success(
-        BitMapBackend::new(&png, success_size).into_drawing_area(),
-        title,
-        columns,
-        rows,
-        per_row,
-    )
-    .with_context(|| format!("cannot write {}", png.display()))?;
-    out.extend([svg, png]);
+    svg_and_png!(
+        dir,
+        "histograms",
+        hist_size,
+        out,
+        draw_histograms(title, rows)
+    );
+    svg_and_png!(
+        dir,
+        "success",
+        success_size,
+        out,
+        draw_success(title, columns, rows, per_row)
+    );
     Ok(out)
 }
 

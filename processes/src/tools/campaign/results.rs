@@ -10,7 +10,7 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use float_shared::records::summary::Summary;
 use float_shared::records::{ACTUATION, EVENTS, PLANT_EVENTS};
 use serde::Serialize;
@@ -101,7 +101,7 @@ fn tolerance(want: f64, floor: f64) -> f64 {
 
 /// Reads run `run`'s folder `dir` (its `summary.toml`, `events.csv`, `actuation.csv`,
 /// `plant_events.csv`) and judges it; `latch_tolerance` (m) is the rig's. `None`: the run
-/// did not finish (no summary, or interrupted).
+/// did not finish (no summary, a torn one, or interrupted).
 pub fn read_run(
     run: usize,
     dir: &Path,
@@ -112,8 +112,10 @@ pub fn read_run(
     let Ok(text) = std::fs::read_to_string(&path) else {
         return Ok(None);
     };
-    let s: Summary =
-        toml::from_str(&text).with_context(|| format!("cannot read {}", path.display()))?;
+    // A summary that does not parse was torn by a kill of its `float up`: run it again.
+    let Ok(s) = toml::from_str::<Summary>(&text) else {
+        return Ok(None);
+    };
     if s.outcome == "interrupted" {
         return Ok(None);
     }

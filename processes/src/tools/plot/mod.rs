@@ -105,6 +105,8 @@ macro_rules! svg_and_png {
         $written.push(png);
     }};
 }
+/// For the other plots of the crate (the campaign's).
+pub(crate) use svg_and_png;
 
 /// Draws the plots of a `float plan` or `float up` output folder.
 ///
