@@ -28,7 +28,7 @@ use std::path::Path;
 
 use serde::Deserialize;
 
-use super::config::{Boundary, RigConfig};
+use super::config::RigConfig;
 use crate::rng::{splitmix64, NoiseRng};
 
 /// The `[campaign]` section.
@@ -229,7 +229,10 @@ pub fn run_rig(
 ) -> Result<RunRig, DrawError> {
     let mut t = source.clone();
     t.remove("campaign");
-    absolute_paths(&mut t, rig);
+    absolute_paths(&mut t, rig).map_err(|why| DrawError {
+        key: "psd.calibration".into(),
+        why,
+    })?;
     t.insert(
         "seed".into(),
         toml::Value::Integer(i64::try_from(cfg.run_seed(run)).unwrap_or(i64::MAX)),
@@ -281,9 +284,9 @@ fn set_path(t: &mut toml::Table, key: &str, value: toml::Value) -> Result<(), St
 }
 
 /// Makes every path of the rig file absolute, as `rig` (the file loaded) resolved it: the
-/// scenario, the iceoryx2 config, the PSD calibration, a replay's log, and the commands
-/// of `[[process]]` given as paths.
-fn absolute_paths(t: &mut toml::Table, rig: &RigConfig) {
+/// scenario, the iceoryx2 config, the PSD calibration and the commands of `[[process]]`
+/// given as paths (a campaign runs on the plant: no replay log).
+fn absolute_paths(t: &mut toml::Table, rig: &RigConfig) -> Result<(), String> {
     let text = |p: &Path| toml::Value::String(p.display().to_string());
     t.insert(
         "scenario".into(),
@@ -293,23 +296,8 @@ fn absolute_paths(t: &mut toml::Table, rig: &RigConfig) {
     if let Some(p) = &rig.iceoryx2 {
         t.insert("iceoryx2".into(), text(&absolute(p)));
     }
-    let section = |t: &mut toml::Table, name: &str| -> toml::Table {
-        match t.remove(name) {
-            Some(toml::Value::Table(s)) => s,
-            _ => toml::Table::new(),
-        }
-    };
-    let mut psd = section(t, "psd");
-    psd.insert(
-        "calibration".into(),
-        text(&absolute(&rig.resolve(&rig.psd.calibration))),
-    );
-    t.insert("psd".into(), toml::Value::Table(psd));
-    if let Boundary::Replay { log } = &rig.boundary {
-        let mut b = section(t, "boundary");
-        b.insert("log".into(), text(&absolute(&rig.resolve(log))));
-        t.insert("boundary".into(), toml::Value::Table(b));
-    }
+    let calibration = text(&absolute(&rig.resolve(&rig.psd.calibration)));
+    set_path(t, "psd.calibration", calibration)?;
     if let Some(toml::Value::Array(list)) = t.get_mut("process") {
         for entry in list.iter_mut() {
             let Some(toml::Value::String(c)) = entry.get_mut("command") else {
@@ -322,6 +310,7 @@ fn absolute_paths(t: &mut toml::Table, rig: &RigConfig) {
             }
         }
     }
+    Ok(())
 }
 
 /// `p` against the working folder when it is relative.
