@@ -359,6 +359,29 @@ pub struct SupervisorConfig {
     /// An estimate with a velocity standard deviation above this is too uncertain (m/s):
     /// e.g. just after a restarted estimator fixed the units again. Default 0.003.
     pub max_rate_sigma: f64,
+    /// A propulsion is re-planned from the estimate once a second while more than this
+    /// remains before its end (s): the last re-plan corrects what the estimate has learnt
+    /// of the drift close to the docking. Default 1.5.
+    pub replan_until_s: f64,
+    /// Damping the supervisor adds to the docked arm's joints (s): their setpoints are
+    /// offset by `-dock_damping_s` times the joint rates (fitted over 0.2 s of encoder
+    /// angles), i.e. the servo's stiffness times this in extra damping, so the swing the
+    /// docking impact sets off (the table on link 3 against the servos) dies out before
+    /// the pickup or release. 0 = none. Default 0.3.
+    pub dock_damping_s: f64,
+    /// Docked, the supervisor measures the table's rates (fitted over 3 s of coasting)
+    /// and corrects them with the robot's thrusters, up to this many times, until they are
+    /// the strategy's (within the larger of 2.5 % and 0.1 mm/s, 0.01 deg/s) before the
+    /// pickup or release. 0 = none (the table keeps what the docking gave it). Default 2.
+    pub dock_corrections: u32,
+    /// After the dwell, the pickup or release waits until every joint turns slower than
+    /// this (deg/s, the least-squares slope of the estimated angles over 0.5 s): the robot
+    /// and the table then move as one body, as the plan's docking assumes. Default 0.05
+    /// (the encoders cannot see a swing much below 0.02 deg/s).
+    pub settle_degps: f64,
+    /// The longest wait for that past the dwell (s); then the pickup or release goes on,
+    /// noted in the log. Default 10.
+    pub settle_max_s: f64,
 }
 
 impl Default for SupervisorConfig {
@@ -368,6 +391,11 @@ impl Default for SupervisorConfig {
             zeta: 1.0,
             max_sigma: 0.01,
             max_rate_sigma: 0.003,
+            replan_until_s: 1.5,
+            dock_damping_s: 0.3,
+            dock_corrections: 2,
+            settle_degps: 0.05,
+            settle_max_s: 10.0,
         }
     }
 }
@@ -999,6 +1027,30 @@ impl RigConfig {
         pos(s.zeta, "supervisor.zeta", &mut out);
         pos(s.max_sigma, "supervisor.max_sigma", &mut out);
         pos(s.max_rate_sigma, "supervisor.max_rate_sigma", &mut out);
+        nonneg(s.replan_until_s, "supervisor.replan_until_s", &mut out);
+        nonneg(s.dock_damping_s, "supervisor.dock_damping_s", &mut out);
+        if s.dock_damping_s > 5.0 {
+            out.push(format!(
+                "supervisor.dock_damping_s: must be at most 5 s (got {}): a setpoint that far \
+                 off the posture is no longer damping",
+                s.dock_damping_s
+            ));
+        }
+        if s.dock_corrections > 20 {
+            out.push(format!(
+                "supervisor.dock_corrections: must be at most 20 (got {})",
+                s.dock_corrections
+            ));
+        }
+        pos(s.settle_degps, "supervisor.settle_degps", &mut out);
+        nonneg(s.settle_max_s, "supervisor.settle_max_s", &mut out);
+        if s.settle_max_s > 600.0 {
+            out.push(format!(
+                "supervisor.settle_max_s: must be at most 600 s (got {}): a docked swing that \
+                 has not died out in ten minutes will not",
+                s.settle_max_s
+            ));
+        }
         let a = &self.actuator;
         nonneg(a.min_on_ms, "actuator.min_on_ms", &mut out);
         nonneg(a.valve_open_ms, "actuator.valve_open_ms", &mut out);

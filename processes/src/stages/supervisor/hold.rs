@@ -4,7 +4,7 @@
 
 use float_shared::wire::{valid, Estimate};
 
-use super::phase::Phase;
+use super::phase::{Fix, Phase};
 use super::Supervisor;
 
 impl Supervisor {
@@ -102,10 +102,16 @@ impl Supervisor {
                 *t0 += held;
                 *t1 += held;
             }
-            Phase::Join { until, .. }
-            | Phase::Dwell { until, .. }
-            | Phase::Grip { until, .. }
-            | Phase::Wait { until } => *until += held,
+            Phase::Dwell { until, fix, .. } => {
+                // A push cut short by the hold: measure again.
+                *until += held;
+                *fix = Fix::Measure;
+                self.settle.clear();
+                self.twist.clear();
+            }
+            Phase::Join { until, .. } | Phase::Grip { until, .. } | Phase::Wait { until } => {
+                *until += held
+            }
             Phase::AwaitLatch { deadline, .. } | Phase::Lift { deadline, .. } => *deadline += held,
             Phase::Propel {
                 t1, next_replan, ..

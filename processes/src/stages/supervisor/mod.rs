@@ -1,13 +1,15 @@
 //! The assembly supervisor: runs a scenario closed loop on the estimates.
 //!
 //! Each step is planned with the FLOAT core (`plan::run_from`) from the estimated state
-//! at its start; propulsions are re-planned every second while more than a few seconds
-//! remain, so the docking pose follows the estimated drift of the target table. The plan
+//! at its start; propulsions are re-planned every second while more than
+//! `replan_until_s` remains, so the docking pose follows the estimated drift of the
+//! target table. The plan
 //! is tracked with feedforward (the cubic's acceleration) plus PD feedback on the
 //! estimated `X_RS`, allocated to the nozzles; self motions send the joint path as
 //! setpoints. Docking is done by lowering the prismatic joint at the planned docking
 //! time: the plant's latch captures when the gripper (or held part) is within its
-//! tolerance. The end of each phase is detected from the estimates and the switches
+//! tolerance; docked, the pickup or release waits past the dwell until the joints have
+//! settled (`settle`). The end of each phase is detected from the estimates and the switches
 //! (latch, gripper, prismatic); pickup, release and join are announced on the status so
 //! the estimator changes its systems at the same instant.
 //!
@@ -16,7 +18,8 @@
 //! This file holds the [`Supervisor`] with its inputs and outputs, its constructor and
 //! accessors, and the cycle ([`Supervisor::step`], [`Supervisor::update`]); the rest is
 //! split by concern: `phase` (the phases of a step and what ends each), `planning`
-//! (planning a step from the estimate, and the re-plans of a propulsion), `tracking`
+//! (planning a step from the estimate, and the re-plans of a propulsion), `settle` (the
+//! docked joints' rates fitted over a window), `tracking`
 //! (feedforward plus PD on the plan, allocated to the nozzles), `hold` (holding on a bad
 //! or missing estimate, and resuming the step after it), `events` (the log lines, the
 //! announced events and the membership).
@@ -32,14 +35,17 @@ use float_shared::wire::{
 };
 use float_shared::world::World;
 
+mod docked;
 mod events;
 mod hold;
 mod phase;
 mod planning;
+mod settle;
 mod tracking;
 
 pub use events::LogLine;
-use phase::{DockPlan, Phase};
+use phase::{DockPlan, Fix, Phase};
+use settle::{JointRates, TwistFit};
 
 /// The supervisor.
 pub struct Supervisor {
@@ -77,9 +83,17 @@ pub struct Supervisor {
     integral: [f64; 3],
     /// Time of the last tracking update.
     last_track: Option<f64>,
+    /// The joint rates fitted while docked, to pick up or release once settled.
+    settle: JointRates,
+    /// The docked table's twist fitted while coasting, to correct it before letting go.
+    twist: TwistFit,
     /// The newest encoder frame (the switches).
     switches: EncoderFrame,
 }
+
+/// The docked damping acts while a fitted joint rate of the docked arm is above this
+/// (rad/s; 0.1 deg/s, 11 encoder counts per second at 40 000 per revolution).
+const DAMP_ABOVE: f64 = 0.1 * std::f64::consts::PI / 180.0;
 
 fn primitive_of(s: &Step) -> Primitive {
     match s {
@@ -169,6 +183,8 @@ impl Supervisor {
             tracking_error: [0.0; 3],
             integral: [0.0; 3],
             last_track: None,
+            settle: JointRates::default(),
+            twist: TwistFit::default(),
             switches: EncoderFrame::default(),
         }
     }
@@ -258,6 +274,36 @@ impl Supervisor {
         }
     }
 
+    /// The arm docked with a table (from the latch until the lift lets go).
+    fn docked_arm(&self) -> Option<ArmId> {
+        match &self.phase {
+            Phase::Dwell { dock, .. } | Phase::Grip { dock, .. } | Phase::Lift { dock, .. } => {
+                Some(dock.arm)
+            }
+            _ => None,
+        }
+    }
+
+    /// The joint setpoint to send: the held posture, and while docked (not holding) the
+    /// docked arm's offset by `-dock_damping_s` times its fitted joint rates: damping of
+    /// the swing the docking impact set off, the servo's stiffness times that gain. The
+    /// servo torques are internal to the docked robot and table: their momentum, hence the
+    /// rates they settle to, is unchanged.
+    fn joint_setpoint(&self) -> [f64; NJ] {
+        let mut q = self.q_set;
+        if let (Some(arm), Some(qd), false) = (self.docked_arm(), self.settle.rates(), self.holding)
+        {
+            let joints = arm.index() * 3..arm.index() * 3 + 3;
+            // Off near rest: within a few counts per second the fitted rates are mostly
+            // the encoders' quantization, and feeding that back keeps a swing going.
+            let swinging = joints.clone().any(|j| qd[j].abs() > DAMP_ABOVE);
+            for j in joints.filter(|_| swinging) {
+                q[j] -= self.cfg.dock_damping_s * qd[j];
+            }
+        }
+        q
+    }
+
     /// The scenario's steps.
     pub(super) fn steps(&self) -> &[Step] {
         &self.sc.steps
@@ -274,6 +320,17 @@ impl Supervisor {
         let tick = est.stamp.tick;
         self.nozzles = [0.0; 8];
         self.hold_or_resume(t, tick, est);
+        if self.docked_arm().is_some() {
+            self.settle.push(t, est.q);
+        }
+        if let Phase::Dwell {
+            dock,
+            fix: Fix::Measure,
+            ..
+        } = &self.phase
+        {
+            self.twist.push(t, est.x[1 + dock.table.index()]);
+        }
         if !self.holding {
             self.advance(t, tick, est, enc);
         }
@@ -296,7 +353,7 @@ impl Supervisor {
         SupervisorCommand {
             stamp: est.stamp,
             nozzle_n: if self.holding { [0.0; 8] } else { self.nozzles },
-            q_set: self.q_set,
+            q_set: self.joint_setpoint(),
             qd_ff: if self.holding { [0.0; NJ] } else { self.qd_ff },
             active: u8::from(!self.holding && !matches!(self.phase, Phase::Failed(_))),
             prismatic: self.prismatic,

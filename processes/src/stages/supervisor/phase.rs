@@ -37,8 +37,14 @@ pub(super) enum Phase {
     },
     /// Lowered, waiting for the latch.
     AwaitLatch { deadline: f64, dock: DockPlan },
-    /// Docked, waiting before pickup/release.
-    Dwell { until: f64, dock: DockPlan },
+    /// Docked: the dwell, then until the joints have settled and the table's rates are
+    /// the strategy's (`fixes` corrections so far), before pickup/release.
+    Dwell {
+        until: f64,
+        dock: DockPlan,
+        fix: Fix,
+        fixes: u32,
+    },
     /// Closing (pickup) or opening (release) the gripper.
     Grip { until: f64, dock: DockPlan },
     /// Lifting; the transfer happens when the latch lets go.
@@ -51,6 +57,15 @@ pub(super) enum Phase {
     Failed(String),
 }
 
+/// What a docked supervisor does in its dwell (see `docked`).
+#[derive(Debug, Clone, PartialEq)]
+pub(super) enum Fix {
+    /// Coasting: the table's twist is fitted.
+    Measure,
+    /// A correcting push with these nozzle forces, until `until`.
+    Push { until: f64, nozzles: [f64; 8] },
+}
+
 /// The docking a propulsion ends in (PDK/PDR), and the pickup or release after it.
 #[derive(Debug, Clone, PartialEq)]
 pub(super) struct DockPlan {
@@ -61,6 +76,9 @@ pub(super) struct DockPlan {
     pub(super) dwell: f64,
     /// The membership after the pickup/release, from the plan.
     pub(super) after: World,
+    /// The table's rates the strategy wants after the pickup/release `[vx, vy, omega]`
+    /// (m/s, rad/s), at its system's centre of mass.
+    pub(super) want: [f64; 3],
 }
 
 impl Supervisor {
@@ -182,9 +200,13 @@ impl Supervisor {
                         dock.slot.unwrap_or(0) as u8,
                     );
                     self.note(t, est, format!("dock with {}", dock.table.system_name()));
+                    self.settle.clear();
+                    self.twist.clear();
                     self.phase = Phase::Dwell {
                         until: t + dock.dwell,
                         dock,
+                        fix: Fix::Measure,
+                        fixes: 0,
                     };
                 } else if t > deadline {
                     self.fail(
@@ -194,15 +216,12 @@ impl Supervisor {
                     );
                 }
             }
-            Phase::Dwell { until, dock } => {
-                if t >= until {
-                    self.gripper[dock.arm.index()] = u8::from(dock.slot.is_none());
-                    self.phase = Phase::Grip {
-                        until: t + 0.3,
-                        dock,
-                    };
-                }
-            }
+            Phase::Dwell {
+                until,
+                dock,
+                fix,
+                fixes,
+            } => self.dwell(t, est, until, dock, fix, fixes),
             Phase::Grip { until, dock } => {
                 if t >= until && enc.gripper[dock.arm.index()] == self.gripper[dock.arm.index()] {
                     self.prismatic[dock.arm.index()] = 0;
@@ -254,6 +273,87 @@ impl Supervisor {
         }
     }
 
+    /// Docked: the dwell, the settling, the measure and correction of the table's rates
+    /// (see `docked`), then the gripper.
+    fn dwell(&mut self, t: f64, est: &Estimate, until: f64, dock: DockPlan, fix: Fix, fixes: u32) {
+        if let Fix::Push {
+            until: end,
+            nozzles,
+        } = fix
+        {
+            if t < end {
+                self.nozzles = nozzles;
+            } else {
+                // Measure again from here (the push may have stirred the joints), with a
+                // new allowance for the settling.
+                self.settle.clear();
+                self.twist.clear();
+                self.phase = Phase::Dwell {
+                    until: until.max(t),
+                    dock,
+                    fix: Fix::Measure,
+                    fixes,
+                };
+            }
+            return;
+        }
+        // The plan's docking makes the robot and the table one body: pick up or release
+        // once the swing the impact set off has died out, and the table's rates are right.
+        let rate = self.settle.max_rate();
+        let settled = rate.is_some_and(|r| r < self.cfg.settle_degps.to_radians());
+        let late = t >= until + self.cfg.settle_max_s;
+        if t < until || !(settled || late) {
+            return;
+        }
+        let err = if settled {
+            self.docked_error(t, est, &dock)
+        } else {
+            None
+        };
+        if err.is_none() && !late {
+            return; // the twist's window is not full yet
+        }
+        if let Some(e) = err {
+            if fixes < self.cfg.dock_corrections && !self.within(&dock, e) {
+                if let Some(push) = self.push_for(est, &dock, e) {
+                    self.note(
+                        t,
+                        est,
+                        format!(
+                            "correct {} by {:.3} mm/s, {:.4} deg/s",
+                            dock.table.system_name(),
+                            e.0.length() * 1e3,
+                            e.1.to_degrees()
+                        ),
+                    );
+                    self.phase = Phase::Dwell {
+                        until,
+                        dock,
+                        fix: push,
+                        fixes: fixes + 1,
+                    };
+                    return;
+                }
+            }
+        }
+        if !settled {
+            self.note(
+                t,
+                est,
+                format!(
+                    "joints still turning at {:.3} deg/s {:.1} s after the dwell; going on",
+                    rate.unwrap_or(f64::NAN).to_degrees(),
+                    self.cfg.settle_max_s
+                ),
+            );
+        }
+        self.gripper[dock.arm.index()] = u8::from(dock.slot.is_none());
+        self.phase = Phase::Grip {
+            until: t + 0.3,
+            dock,
+        };
+    }
+
     fn propel(
         &mut self,
         t: f64,
@@ -265,7 +365,7 @@ impl Supervisor {
     ) {
         // Re-plan the rest of the propulsion from the estimate while there is time.
         let mut next = next_replan;
-        if t >= next_replan && t1 - t > 4.0 {
+        if t >= next_replan && t1 - t > self.cfg.replan_until_s {
             self.deferred = Some((t, *est, t1, dock.clone()));
             next = t + 1.0;
         }

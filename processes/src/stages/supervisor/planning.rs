@@ -169,7 +169,11 @@ impl Supervisor {
         let t1 = seg.t1;
         let dock = match step {
             Step::PDK {
-                part, arm, dwell, ..
+                part,
+                arm,
+                dwell,
+                ms_rates,
+                ..
             } => {
                 let part = self.sc.model.workpiece_index(part).unwrap_or(0);
                 let table = match self.members.owner(part) {
@@ -183,10 +187,15 @@ impl Supervisor {
                     slot: None,
                     dwell: *dwell,
                     after: plan.end.clone(),
+                    want: *ms_rates,
                 })
             }
             Step::PDR {
-                part, slot, dwell, ..
+                part,
+                slot,
+                dwell,
+                as_rates,
+                ..
             } => {
                 let part = self.sc.model.workpiece_index(part).unwrap_or(0);
                 let arm = match self.members.owner(part) {
@@ -201,6 +210,7 @@ impl Supervisor {
                     slot: self.sc.model.table(TableId::Assembly).slot_index(name),
                     dwell: *dwell,
                     after: plan.end.clone(),
+                    want: *as_rates,
                 })
             }
             _ => None,
