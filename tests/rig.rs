@@ -50,39 +50,99 @@ fn the_l_assembly_closes_the_loop_through_all_processes() {
         3,
         "two pickup dockings and one release docking"
     );
-    // The docking errors the latch absorbed: each within its capture tolerance (the
-    // README's accuracy figure), none zero (a latch that snaps without an offset would
-    // hide the closed loop's error).
+    assert_meets_the_strategy(dir);
+    let rtf = f(&s, &["real_time_factor"]);
+    println!("lockstep real-time factor {rtf:.1}");
+    assert!(rtf > 1.0);
+}
+
+/// What closed loop must achieve (the accuracy the README claims): every capture offset
+/// the latch absorbed under half its tolerance (none zero: a latch that snaps without an
+/// offset would hide the closed loop's error), and each table's final rates within 5 % of
+/// the strategy or 0.2 mm/s and 0.02 deg/s, whichever is larger (below the rates the
+/// strategy asks: tables left at rest fail).
+fn assert_meets_the_strategy(dir: &std::path::Path) {
     let tol = float_shared::rig::PlantConfig::default().latch_tolerance;
+    let mut captures = 0;
     float_shared::records::PLANT_EVENTS
         .for_each(dir, |e, _| {
             if e.event == "capture" {
                 let off = e.offset_m.expect("a capture's offset");
+                println!("capture at {:.2} s: {:.2} mm", e.t, off * 1e3);
                 assert!(
-                    off > 0.0 && off < tol,
-                    "capture offset {off} m, tolerance {tol} m"
+                    off > 0.0 && off < tol / 2.0,
+                    "capture offset {off} m, half the tolerance {} m",
+                    tol / 2.0
                 );
+                captures += 1;
             }
             Ok(())
         })
         .unwrap();
-    for sys in ["MS", "AS"] {
+    assert!(captures > 0, "no docking captured");
+    let s = summary(dir);
+    let rates = s["final_rates"].as_table().expect("final_rates");
+    assert!(!rates.is_empty());
+    for (sys, r) in rates {
+        let r = r.as_table().unwrap();
+        let want: Vec<f64> = r["want"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|v| v.as_float().unwrap())
+            .collect();
         let (ev, ew) = (
-            f(&s, &["final_rates", sys, "error_mps"]),
-            f(&s, &["final_rates", sys, "error_degps"]),
+            r["error_mps"].as_float().unwrap(),
+            r["error_degps"].as_float().unwrap(),
         );
+        let tv = (0.05 * want[0].hypot(want[1])).max(2e-4);
+        let tw = (0.05 * want[2].abs()).max(0.02);
         println!(
-            "{sys} final rates off the strategy by {:.3} mm/s, {:.4} deg/s",
+            "{sys} final rates off the strategy by {:.3} mm/s, {:.4} deg/s (bounds {:.2}, {:.3})",
             ev * 1e3,
-            ew
+            ew,
+            tv * 1e3,
+            tw
         );
-        // Below the rates the strategy asks (2-4 mm/s, 0.2 deg/s: tables left at rest
-        // fail): seen here 0.11-0.16 mm/s and 0.003-0.034 deg/s.
-        assert!(ev < 3e-4 && ew < 0.05, "{sys}: {ev} m/s, {ew} deg/s");
+        assert!(ev <= tv && ew <= tw, "{sys}: {ev} m/s, {ew} deg/s");
     }
-    let rtf = f(&s, &["real_time_factor"]);
-    println!("lockstep real-time factor {rtf:.1}");
-    assert!(rtf > 1.0);
+}
+
+/// One of the shipped scenarios of `config/scenarios/`, closed loop with the default
+/// rig's noise, lockstep.
+fn scenario_run(name: &str) -> PathBuf {
+    let text =
+        std::fs::read_to_string(repo().join(format!("config/scenarios/{name}.toml"))).unwrap();
+    let rig = TestRig::new(
+        env!("CARGO_TARGET_TMPDIR"),
+        name,
+        "clock = \"lockstep\"\nseed = 3",
+        Some(&text),
+    );
+    let (dir, out) = rig.up("a");
+    assert!(
+        out.status.success(),
+        "float up failed: {}\n{}",
+        String::from_utf8_lossy(&out.stderr),
+        std::fs::read_to_string(dir.join("summary.toml")).unwrap_or_default()
+    );
+    assert_eq!(summary(&dir)["outcome"].as_str(), Some("done"));
+    dir
+}
+
+#[test]
+fn three_parts_and_two_joins_meet_the_strategy() {
+    assert_meets_the_strategy(&scenario_run("u_shape"));
+}
+
+#[test]
+fn an_off_centre_heavy_table_meets_the_strategy() {
+    assert_meets_the_strategy(&scenario_run("heavy_table"));
+}
+
+#[test]
+fn rotated_and_drifting_tables_meet_the_strategy() {
+    assert_meets_the_strategy(&scenario_run("drifting_tables"));
 }
 
 #[test]
@@ -110,9 +170,12 @@ fn the_plants_ground_truth_obeys_the_record_checks_of_a_plan() {
     // the tick's spacing: the servos track a staircase of per-tick set points, so their
     // motion between ticks is not smooth enough for a difference of five ticks (seen here:
     // errors of 1e-3 to 2e-2 in most ticks); the plant's own tests check them at the
-    // physics rate.
+    // physics rate. A docked table is one of them: the supervisor damps the docking's
+    // swing through the docked arm's set points, so from the capture to the pickup or
+    // release it moves by the servos' staircase too.
     let h = 0.01;
     let mut marks: Vec<(f64, f64)> = thrust_switches(dir).iter().map(|t| (*t, t + h)).collect();
+    let mut captured = None;
     let mut held = vec!["base".to_string()];
     held.extend(
         ["A", "B"]
@@ -122,15 +185,26 @@ fn the_plants_ground_truth_obeys_the_record_checks_of_a_plan() {
     float_shared::records::PLANT_EVENTS
         .for_each(dir, |e, _| {
             marks.push((e.t, e.t + h));
-            if let ("pickup", Some(part)) = (e.event.as_str(), e.part) {
+            if let ("pickup", Some(part)) = (e.event.as_str(), e.part.clone()) {
                 held.push(part);
+            }
+            match e.event.as_str() {
+                "capture" => captured = Some(e.t),
+                "pickup" | "release" => {
+                    if let Some(t0) = captured.take() {
+                        marks.push((t0, e.t + h));
+                    }
+                }
+                _ => {}
             }
             Ok(())
         })
         .unwrap();
     let d = check_derivatives(dir, &marks, |name| held.iter().any(|h| h == name));
     println!("{d}");
-    assert!(d.checked > 30_000);
+    // Seen here: 27 552 of the L's body samples (the docked spans, a quarter of the run,
+    // are left out for every body).
+    assert!(d.checked > 20_000);
     // Seen here: at most 6e-7 (a table just after a release); a wrong velocity (the
     // frame's instead of the centre of mass's, a sign) is 1e-4 or more.
     assert!(d.worst < 1e-5, "{d}");

@@ -359,9 +359,14 @@ pub struct SupervisorConfig {
     /// An estimate with a velocity standard deviation above this is too uncertain (m/s):
     /// e.g. just after a restarted estimator fixed the units again. Default 0.003.
     pub max_rate_sigma: f64,
-    /// A propulsion is re-planned from the estimate once a second while more than this
-    /// remains before its end (s): the last re-plan corrects what the estimate has learnt
-    /// of the drift close to the docking. Default 1.5.
+    /// A propulsion is re-planned from the estimate every `replan_period_s` while more
+    /// than `replan_until_s` remains before its end (s): the last re-plans correct what
+    /// the estimate has learnt of the drift close to the docking (the capture offsets of
+    /// the shipped scenarios: at most 1.2-1.9 mm with 0.5 s and 1.5 s, up to 2.5 mm
+    /// re-planning once a second, 4 mm and docking misses stopping 4 s before). Defaults
+    /// 0.5 and 1.5.
+    pub replan_period_s: f64,
+    /// See `replan_period_s`.
     pub replan_until_s: f64,
     /// Damping the supervisor adds to the docked arm's joints (s): their setpoints are
     /// offset by `-dock_damping_s` times the joint rates (fitted over 0.2 s of encoder
@@ -391,6 +396,7 @@ impl Default for SupervisorConfig {
             zeta: 1.0,
             max_sigma: 0.01,
             max_rate_sigma: 0.003,
+            replan_period_s: 0.5,
             replan_until_s: 1.5,
             dock_damping_s: 0.3,
             dock_corrections: 2,
@@ -1027,6 +1033,13 @@ impl RigConfig {
         pos(s.zeta, "supervisor.zeta", &mut out);
         pos(s.max_sigma, "supervisor.max_sigma", &mut out);
         pos(s.max_rate_sigma, "supervisor.max_rate_sigma", &mut out);
+        if !s.replan_period_s.is_finite() || !(0.05..=60.0).contains(&s.replan_period_s) {
+            out.push(format!(
+                "supervisor.replan_period_s: must be within 0.05-60 s (got {}): each re-plan \
+                 takes about a millisecond of the supervisor's cycle",
+                s.replan_period_s
+            ));
+        }
         nonneg(s.replan_until_s, "supervisor.replan_until_s", &mut out);
         nonneg(s.dock_damping_s, "supervisor.dock_damping_s", &mut out);
         if s.dock_damping_s > 5.0 {

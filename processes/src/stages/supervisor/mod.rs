@@ -1,10 +1,9 @@
 //! The assembly supervisor: runs a scenario closed loop on the estimates.
 //!
 //! Each step is planned with the FLOAT core (`plan::run_from`) from the estimated state
-//! at its start; propulsions are re-planned every second while more than
+//! at its start; propulsions are re-planned every `replan_period_s` while more than
 //! `replan_until_s` remains, so the docking pose follows the estimated drift of the
-//! target table. The plan
-//! is tracked with feedforward (the cubic's acceleration) plus PD feedback on the
+//! target table. The plan is tracked with feedforward (the cubic's acceleration) plus PD feedback on the
 //! estimated `X_RS`, allocated to the nozzles; self motions send the joint path as
 //! setpoints. Docking is done by lowering the prismatic joint at the planned docking
 //! time: the plant's latch captures when the gripper (or held part) is within its

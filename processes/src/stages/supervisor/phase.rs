@@ -367,7 +367,7 @@ impl Supervisor {
         let mut next = next_replan;
         if t >= next_replan && t1 - t > self.cfg.replan_until_s {
             self.deferred = Some((t, *est, t1, dock.clone()));
-            next = t + 1.0;
+            next = t + self.cfg.replan_period_s;
         }
         if let Phase::Propel { next_replan, .. } = &mut self.phase {
             *next_replan = next;

@@ -1,6 +1,6 @@
 //! Planning a step with the FLOAT core from the estimated state at its start
 //! ([`Supervisor::world_from`]), and re-planning the rest of a propulsion from the
-//! estimate once a second, off the latency path ([`Supervisor::after_command`]).
+//! estimate every `replan_period_s`, off the latency path ([`Supervisor::after_command`]).
 
 use float_shared::geom::{rotate, Pose, Twist};
 use float_shared::kinematics::{self, NJ};
@@ -58,7 +58,7 @@ impl Supervisor {
     }
 
     /// The work of this cycle that can wait until its command is out: a propulsion's
-    /// re-plan (about 1 ms, once a second) runs here, off the latency path; its plan is
+    /// re-plan (about 1 ms, every `replan_period_s`) runs here, off the latency path; its plan is
     /// tracked from the next cycle on. Call it after publishing the command of
     /// [`Supervisor::update`].
     pub fn after_command(&mut self) {
@@ -87,7 +87,7 @@ impl Supervisor {
                     d.after = p.end.clone();
                     self.phase = Phase::Propel {
                         t1,
-                        next_replan: t + 1.0,
+                        next_replan: t + self.cfg.replan_period_s,
                         dock: Some(d),
                     };
                 }
@@ -225,7 +225,7 @@ impl Supervisor {
         self.plan = Some(plan);
         self.phase = Phase::Propel {
             t1,
-            next_replan: t + 1.0,
+            next_replan: t + self.cfg.replan_period_s,
             dock,
         };
     }
