@@ -447,3 +447,132 @@ fn after_kill_9_of_float_up_its_children_die_and_the_next_start_is_clean() {
     );
     assert_eq!(summary(&dir)["outcome"].as_str(), Some("done"));
 }
+
+/// `[plant] truth = "physics"` through the whole process set: a large self motion of a
+/// drifting, turning robot with stiff servos (the fast mode of link 3 about 6000 1/s at
+/// the default 1 kHz physics), and no thrust from start to end. The physics-rate record
+/// (`bodies_physics.csv`) has every physics step; the total momentum of every body, from
+/// it, stays what it was to 1e-12 of its scale; at each tick it is the tick-rate truth;
+/// `float export` writes it again byte for byte from `run.mcap`. (The base pose against
+/// an independent integration of the momentum law, at the physics rate, is checked in
+/// `plant/tests/momentum.rs`.)
+#[test]
+fn the_physics_rate_truth_keeps_momentum_exact_through_the_rig() {
+    let l = std::fs::read_to_string(repo().join("config/l_assembly.toml")).unwrap();
+    let mut sc = l[..l.find("[[step]]").unwrap()].replace(
+        "rates = [0.0, 0.0, 0.0]          # X_RS rates",
+        "rates = [0.002, -0.001, 1.0]",
+    );
+    assert!(
+        sc.contains("rates = [0.002, -0.001, 1.0]"),
+        "the robot drifts"
+    );
+    sc.push_str(
+        "[[step]]\ndo = \"S\"\nduration = 3.0\na = { pose = [0.42, 0.10, 0.0] }\n\
+         b = { pose = [0.30, -0.25, -60.0] }\n\n\
+         [[step]]\ndo = \"S\"\nduration = 3.0\na = { pose = [0.25, 0.30, 80.0] }\n\
+         b = { pose = [0.42, -0.10, 0.0] }\n\n\
+         [[step]]\ndo = \"wait\"\nduration = 1.0\n",
+    );
+    let rig = TestRig::new(
+        env!("CARGO_TARGET_TMPDIR"),
+        "physics",
+        "clock = \"lockstep\"\nseed = 1\n[plant]\ntruth = \"physics\"\n[plant.servo]\n\
+         kp = 1000.0\nkd = 6.0\nmax_torque = 50.0\nmax_rate = 5.0",
+        Some(&sc),
+    );
+    let (dir, out) = rig.up("a");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(summary(&dir)["outcome"].as_str(), Some("done"));
+    let physics =
+        float_shared::records::read_groups(&float_shared::records::BODIES_PHYSICS, &dir).unwrap();
+    let ticks = float_shared::records::read_groups(&float_shared::records::BODIES, &dir).unwrap();
+    // A group per physics step, 1 ms apart, over the whole run.
+    assert!(physics.len() > 7000, "{} physics steps", physics.len());
+    for w in physics.windows(2) {
+        assert!(
+            (w[1][0].t - w[0][0].t - 1e-3).abs() < 1e-9,
+            "at {} s",
+            w[0][0].t
+        );
+    }
+    // The total momentum of every body and its scale (the sums of |m v| and
+    // |m c x v| + |I omega|).
+    let momentum = |g: &[BodyRow]| {
+        let (mut p, mut l, mut sp, mut sl) = ([0.0; 2], 0.0, 0.0, 0.0);
+        for b in g {
+            p[0] += b.mass * b.vx;
+            p[1] += b.mass * b.vy;
+            let c = b.mass * (b.x * b.vy - b.y * b.vx);
+            l += c + b.inertia * b.omega;
+            sp += b.mass * b.vx.hypot(b.vy);
+            sl += c.abs() + (b.inertia * b.omega).abs();
+        }
+        (p, l, sp, sl)
+    };
+    let (p0, l0, sp, sl) = momentum(&physics[0]);
+    assert!(sp > 0.05 && sl > 0.01, "non-zero momentum: {sp} {sl}");
+    let (mut dp, mut dl) = (0.0_f64, 0.0_f64);
+    for g in &physics {
+        let (p, l, _, _) = momentum(g);
+        dp = dp.max((p[0] - p0[0]).hypot(p[1] - p0[1]) / sp);
+        dl = dl.max((l - l0).abs() / sl);
+    }
+    // A large self motion: the base turns by degrees while the joints move.
+    let base: Vec<f64> = physics
+        .iter()
+        .map(|g| g.iter().find(|b| b.name == "base").unwrap().theta)
+        .collect();
+    let turn = base.iter().cloned().fold(f64::MIN, f64::max)
+        - base.iter().cloned().fold(f64::MAX, f64::min);
+    println!(
+        "{} physics steps: momentum drift {dp:.1e} linear, {dl:.1e} angular (relative); \
+         base angle range {:.2} deg",
+        physics.len(),
+        turn.to_degrees()
+    );
+    assert!(turn.to_degrees() > 5.0, "the self motion turns the base");
+    assert!(dp <= 1e-12 && dl <= 1e-12, "drift {dp} {dl}");
+    // At each tick after the first, the tick-rate truth is the physics step ending there.
+    let mut matched = 0;
+    for g in ticks.iter().skip(1) {
+        let k = physics.partition_point(|p| p[0].t < g[0].t - 1e-9);
+        let p = &physics[k];
+        assert!(
+            (p[0].t - g[0].t).abs() < 1e-9,
+            "a physics step ends at {} s",
+            g[0].t
+        );
+        for (a, b) in g.iter().zip(p) {
+            assert_eq!(
+                (a.name.as_str(), a.x, a.y, a.theta, a.vx, a.vy, a.omega),
+                (b.name.as_str(), b.x, b.y, b.theta, b.vx, b.vy, b.omega),
+                "t = {} s",
+                a.t
+            );
+        }
+        matched += 1;
+    }
+    assert!(matched > 700);
+    // The same bytes again from run.mcap.
+    let export = rig.dir.join("export");
+    let out = float(&[
+        "export",
+        dir.join("run.mcap").to_str().unwrap(),
+        "--out",
+        export.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(
+        std::fs::read(dir.join("bodies_physics.csv")).unwrap(),
+        std::fs::read(export.join("bodies_physics.csv")).unwrap()
+    );
+}

@@ -16,8 +16,8 @@ use float_shared::rig::hardware::{ActuationLatch, TickClock};
 use float_shared::rig::runner::{Cycle, Process};
 use float_shared::rig::sys::now_ns;
 use float_shared::rig::transport::Sub;
-use float_shared::rig::Clock;
-use float_shared::wire::{topics, HealthState, PlantTick, RecorderProgress, RECORDER_LAG};
+use float_shared::rig::{Clock, TruthRate};
+use float_shared::wire::{topics, HealthState, PlantTick, RecorderProgress, Truth, RECORDER_LAG};
 
 use crate::PlantSim;
 
@@ -32,6 +32,12 @@ pub fn serve(p: &mut Process, sim: &mut PlantSim) -> anyhow::Result<()> {
     let psd = p.node.publisher(&topics::HW_PSD)?;
     let enc = p.node.publisher(&topics::HW_ENCODERS)?;
     let truth_pub = p.node.publisher(&topics::TRUTH)?;
+    // `[plant] truth = "physics"`: a truth after every physics step as well.
+    let physics_pub = match p.rig.plant.truth {
+        TruthRate::Physics => Some(p.node.publisher(&topics::TRUTH_PHYSICS)?),
+        TruthRate::Tick => None,
+    };
+    let mut steps: Vec<Truth> = Vec::with_capacity(p.rig.substeps());
     let valves = p.node.subscriber(&topics::HW_VALVES)?;
     let servos = p.node.reader(&topics::HW_SERVOS)?;
     let status = p.node.reader(&topics::SUPERVISOR)?;
@@ -81,8 +87,21 @@ pub fn serve(p: &mut Process, sim: &mut PlantSim) -> anyhow::Result<()> {
             let t_tick = sim.time();
             let points = thruster_points(sim);
             let n_events = sim.events().len();
-            sim.step(&applied.valves, &applied.servos)
-                .map_err(|err| anyhow::anyhow!("tick {tick}: {err}"))?;
+            steps.clear();
+            match physics_pub {
+                Some(_) => sim.step_observed(&applied.valves, &applied.servos, |s| {
+                    steps.push(s.truth());
+                }),
+                None => sim.step(&applied.valves, &applied.servos),
+            }
+            .map_err(|err| anyhow::anyhow!("tick {tick}: {err}"))?;
+            if let Some(pb) = &physics_pub {
+                let sent = now_ns();
+                for mut s in steps.drain(..) {
+                    s.stamp.sent_ns = sent;
+                    pb.send(s)?;
+                }
+            }
             // What was applied and integrated, for the record (after the tick's frames).
             let mut done = PlantTick {
                 stamp: e.stamp,

@@ -31,7 +31,10 @@ fn main() -> ExitCode {
             sys::limit_file_size(b)?;
         }
         let mut rec = Recorder::create(&dir, &p.scenario, &sc_text, &p.rig, p.args.restarted)?;
-        let mut inputs = RecorderInputs::open(&p.node)?;
+        let mut inputs = RecorderInputs::open(
+            &p.node,
+            p.rig.plant.truth == float_shared::rig::TruthRate::Physics,
+        )?;
         if p.args.restarted {
             if let Some(tick) = plant_tick_now(&p.node, Duration::from_millis(200))? {
                 rec.resume_at(tick);

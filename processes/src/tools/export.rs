@@ -204,6 +204,7 @@ fn dispatch(
     use serde_json::from_slice as json;
     match topic {
         services::TRUTH => out.truth(&json::<Truth>(data)?)?,
+        services::TRUTH_PHYSICS => out.truth_physics(&json::<Truth>(data)?)?,
         services::PLANT_TICK => out.plant_tick(&json::<PlantTick>(data)?)?,
         services::STATE => out.estimate(&json::<Estimate>(data)?)?,
         services::STEP_LOG => out.step_log(&json::<StepLog>(data)?)?,

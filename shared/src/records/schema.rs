@@ -73,6 +73,15 @@ pub const BODIES: Table<BodyRow> = Table::new(
     ],
 );
 
+/// `bodies_physics.csv` of a run with `[plant] truth = "physics"`: every body after every
+/// physics step, the columns of [`BODIES`] (`t` the step's end).
+pub const BODIES_PHYSICS: Table<BodyRow> = Table::new(
+    "bodies_physics.csv",
+    &[
+        "t", "body", "mass", "inertia", "x", "y", "theta", "vx", "vy", "omega",
+    ],
+);
+
 /// The systems RS, MS, AS: their `X`, rates, mass and inertia.
 pub const SYSTEMS: Table<BodyRow> = Table::new(
     "systems.csv",

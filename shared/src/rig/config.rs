@@ -177,6 +177,28 @@ pub struct PlantConfig {
     /// (`[plant.deviation]`): mass and inertia errors, thrust spread, valve delays.
     /// Default: none.
     pub deviation: Deviation,
+    /// How often the ground truth is published: `"tick"` (every control period, for
+    /// `bodies.csv` and `systems.csv`) or `"physics"` (besides that, after every physics
+    /// step on `float/plant/truth_physics`, recorded as `bodies_physics.csv`: to check
+    /// the plant against references without the control period's sampling). Default
+    /// `"tick"`.
+    pub truth: TruthRate,
+}
+
+/// The most physics steps per control period `[plant] truth = "physics"` takes: the
+/// subscriber buffer of `float/plant/truth_physics` (`transport::qos`) holds them for the
+/// ticks a lockstep plant may run ahead of the recorder.
+pub const MAX_PHYSICS_TRUTH_STEPS: usize = 200;
+
+/// How often the plant publishes its ground truth (`[plant] truth`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "lowercase")]
+pub enum TruthRate {
+    /// Every control period.
+    #[default]
+    Tick,
+    /// Every control period, and after every physics step.
+    Physics,
 }
 
 /// Scale factors of each unit's mass or inertia (`{ robot = 1.0, MS = 1.0, AS = 1.0,
@@ -300,6 +322,7 @@ impl Default for PlantConfig {
             psd: PsdOptics::default(),
             command_timeout_periods: 2,
             deviation: Deviation::default(),
+            truth: TruthRate::Tick,
         }
     }
 }
@@ -973,6 +996,14 @@ impl RigConfig {
                 out.push(format!(
                     "physics_rate_hz: must be a whole multiple of control_rate_hz ({} / {} is not)",
                     self.physics_rate_hz, self.control_rate_hz
+                ));
+            }
+            if self.plant.truth == TruthRate::Physics && r > MAX_PHYSICS_TRUTH_STEPS as f64 {
+                out.push(format!(
+                    "plant.truth: \"physics\" records at most {MAX_PHYSICS_TRUTH_STEPS} physics \
+                     steps per control period (physics_rate_hz / control_rate_hz is {r}): the \
+                     recorder's buffer holds {} ticks of them",
+                    crate::wire::RECORDER_LAG + 4
                 ));
             }
         }

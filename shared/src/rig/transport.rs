@@ -66,10 +66,18 @@ pub struct RigNode {
 /// gets: 64 samples everywhere (the recorder drains every service at least every 20 ms,
 /// and in lockstep the plant runs at most `RECORDER_LAG` ticks ahead of it); the status
 /// services (health, the supervisor's status, the recorder's progress) keep their last
-/// sample for a late subscriber. Part of the driver contract (the boundary's: 64, 0).
+/// sample for a late subscriber; the physics-rate truth buffers 200 steps for each tick
+/// a lockstep plant may run ahead of the recorder. Part of the driver contract (the
+/// boundary's: 64, 0).
 pub fn qos(service: &str) -> (usize, usize) {
-    use crate::wire::services::{RECORDER, SUPERVISOR};
-    if service.ends_with("/health") || service == SUPERVISOR || service == RECORDER {
+    use crate::wire::services::{RECORDER, SUPERVISOR, TRUTH_PHYSICS};
+    if service == TRUTH_PHYSICS {
+        // Up to MAX_PHYSICS_TRUTH_STEPS a tick, for RECORDER_LAG ticks and a few more.
+        (
+            crate::rig::config::MAX_PHYSICS_TRUTH_STEPS * (crate::wire::RECORDER_LAG as usize + 4),
+            0,
+        )
+    } else if service.ends_with("/health") || service == SUPERVISOR || service == RECORDER {
         (64, 1)
     } else {
         (64, 0)

@@ -45,6 +45,9 @@ pub mod services {
     pub const MEMBERSHIP: &str = "float/sup/membership";
     /// Plant ground truth: for tests and evaluation only, never the control path.
     pub const TRUTH: &str = "float/plant/truth";
+    /// Plant ground truth after every physics step (`[plant] truth = "physics"` only): a
+    /// `Truth` per step, stamped with the tick being integrated and the step's end time.
+    pub const TRUTH_PHYSICS: &str = "float/plant/truth_physics";
     /// What the plant applied and integrated each tick.
     pub const PLANT_TICK: &str = "float/plant/tick";
     /// The plant's events (captures, pickups, releases, joins).
@@ -122,6 +125,8 @@ pub mod topics {
     pub const MEMBERSHIP: Topic<Membership> = Topic::new(services::MEMBERSHIP);
     /// Plant ground truth.
     pub const TRUTH: Topic<Truth> = Topic::new(services::TRUTH);
+    /// [`services::TRUTH_PHYSICS`].
+    pub const TRUTH_PHYSICS: Topic<Truth> = Topic::new(services::TRUTH_PHYSICS);
 
     /// See [`services::PLANT_TICK`].
     pub const PLANT_TICK: Topic<PlantTick> = Topic::new(services::PLANT_TICK);

@@ -11,7 +11,7 @@ use float_shared::model::Model;
 use float_shared::records::plan::write_shapes;
 use float_shared::records::{
     ActuationRow, BodyRow, EstimateRow, EventRow, NozzleRow, PlantEventRow, TableWriter, ThrustRow,
-    ACTUATION, BODIES, ESTIMATES, EVENTS, NOZZLES, PLANT_EVENTS, SYSTEMS, THRUST,
+    ACTUATION, BODIES, BODIES_PHYSICS, ESTIMATES, EVENTS, NOZZLES, PLANT_EVENTS, SYSTEMS, THRUST,
 };
 use float_shared::rig::timing::TickLog;
 use float_shared::rig::{TimingConfig, PIPELINE};
@@ -29,6 +29,10 @@ pub struct CsvOut {
     model: Model,
     names: Vec<String>,
     bodies: TableWriter<BodyRow>,
+    /// `bodies_physics.csv`, opened at the first physics-rate truth.
+    bodies_physics: Option<TableWriter<BodyRow>>,
+    /// Whether the files are continued (a restarted recorder).
+    append: bool,
     systems: TableWriter<BodyRow>,
     thrust: TableWriter<ThrustRow>,
     nozzles: TableWriter<NozzleRow>,
@@ -92,6 +96,8 @@ impl CsvOut {
             names: body_names(model),
             model: model.clone(),
             bodies: table!(BODIES),
+            bodies_physics: None,
+            append,
             systems: table!(SYSTEMS),
             thrust: table!(THRUST),
             nozzles: table!(NOZZLES),
@@ -127,6 +133,26 @@ impl CsvOut {
         }
         for r in rows::systems(t) {
             self.systems.write(&r)?;
+        }
+        Ok(())
+    }
+
+    /// The ground truth after one physics step: `bodies_physics.csv` (opened at the
+    /// first).
+    pub fn truth_physics(&mut self, t: &Truth) -> Result<(), RecordError> {
+        let w = match &mut self.bodies_physics {
+            Some(w) => w,
+            None => {
+                let w = if self.append {
+                    BODIES_PHYSICS.append(&self.dir)?
+                } else {
+                    BODIES_PHYSICS.create(&self.dir)?
+                };
+                self.bodies_physics.insert(w)
+            }
+        };
+        for r in rows::bodies(t, &self.names) {
+            w.write(&r)?;
         }
         Ok(())
     }
@@ -191,6 +217,9 @@ impl CsvOut {
     /// Writes every file out.
     pub fn flush(&mut self) -> Result<(), RecordError> {
         self.bodies.flush()?;
+        if let Some(w) = &mut self.bodies_physics {
+            w.flush()?;
+        }
         self.systems.flush()?;
         self.thrust.flush()?;
         self.nozzles.flush()?;

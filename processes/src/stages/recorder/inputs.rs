@@ -35,6 +35,8 @@ pub struct RecorderInputs {
     encoders: Sub<EncoderFrame>,
     psd: Sub<PsdFrame>,
     truth: Sub<Truth>,
+    /// `[plant] truth = "physics"` only.
+    truth_physics: Option<Sub<Truth>>,
     bulbs: Sub<Bulbs>,
     state: Sub<Estimate>,
     status: Sub<SupervisorStatus>,
@@ -50,8 +52,9 @@ pub struct RecorderInputs {
 }
 
 impl RecorderInputs {
-    /// Subscribes to every service of the run on `node`.
-    pub fn open(node: &RigNode) -> Result<Self, IpcError> {
+    /// Subscribes to every service of the run on `node` (`physics`: the physics-rate
+    /// truth too).
+    pub fn open(node: &RigNode, physics: bool) -> Result<Self, IpcError> {
         let health = PIPELINE
             .iter()
             .map(|name| {
@@ -66,6 +69,11 @@ impl RecorderInputs {
             encoders: node.reader(&topics::HW_ENCODERS)?,
             psd: node.reader(&topics::HW_PSD)?,
             truth: node.reader(&topics::TRUTH)?,
+            truth_physics: if physics {
+                Some(node.reader(&topics::TRUTH_PHYSICS)?)
+            } else {
+                None
+            },
             bulbs: node.reader(&topics::BULBS)?,
             state: node.reader(&topics::STATE)?,
             status: node.reader(&topics::SUPERVISOR)?,
@@ -100,6 +108,9 @@ impl RecorderInputs {
         take!(self.encoders, encoders);
         take!(self.psd, psd);
         take!(self.truth, truth);
+        if let Some(sub) = &self.truth_physics {
+            take!(sub, truth_physics);
+        }
         take!(self.bulbs, bulbs);
         take!(self.state, estimate);
         take!(self.status, status);

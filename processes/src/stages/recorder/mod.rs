@@ -36,7 +36,7 @@ use std::time::{Duration, Instant};
 use csv_out::CsvOut;
 use float_shared::records::{TableError, ACTUATION};
 use float_shared::rig::transport::type_name;
-use float_shared::rig::{RigConfig, PIPELINE};
+use float_shared::rig::{RigConfig, TruthRate, PIPELINE};
 use float_shared::scenario::Scenario;
 use float_shared::wire::{
     services, Bulbs, EncoderFrame, Estimate, Health, Membership, PlantEventMsg, PlantTick,
@@ -156,6 +156,8 @@ pub struct Recorder {
     /// the gap.
     resumed_after: Option<(u64, f64)>,
     gap: Option<Gap>,
+    /// The index of `float/plant/truth_physics` in `services`, when recorded.
+    physics: Option<usize>,
 }
 
 /// The ticks a restarted recorder found missing between the files it continued and the
@@ -259,6 +261,16 @@ impl Recorder {
                 true,
             );
         }
+        let physics = rig.plant.truth == TruthRate::Physics;
+        if physics {
+            let name = services::TRUTH_PHYSICS;
+            add(
+                name,
+                mcap.channel::<Truth>(name, type_name::<Truth>())?,
+                false,
+            );
+        }
+        let physics = physics.then_some(services.len() - 1);
         let resumed_after = match restarted && ACTUATION.path(dir).exists() {
             true => ACTUATION.last_row(dir)?.map(|r| (r.tick, r.t)),
             false => None,
@@ -276,6 +288,7 @@ impl Recorder {
             restarted,
             resumed_after,
             gap: None,
+            physics,
         };
         r.flush()?;
         Ok(r)
@@ -398,6 +411,15 @@ impl Recorder {
     pub fn truth(&mut self, t: &Truth, now_ns: u64) -> Result<(), RecordError> {
         self.log(svc::TRUTH, t, t.stamp, Some(t.stamp.tick), now_ns)?;
         self.csv.truth(t)
+    }
+
+    /// The ground truth after one physics step (`[plant] truth = "physics"`):
+    /// `bodies_physics.csv`.
+    pub fn truth_physics(&mut self, t: &Truth, now_ns: u64) -> Result<(), RecordError> {
+        if let Some(i) = self.physics {
+            self.log(i, t, t.stamp, None, now_ns)?;
+        }
+        self.csv.truth_physics(t)
     }
 
     /// What the plant applied and integrated over a tick (`thrust.csv`, `nozzles.csv`,
