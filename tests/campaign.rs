@@ -145,9 +145,9 @@ fn a_campaign_draws_runs_judges_and_continues() {
         // The verdict, recomputed from the run's own summary.
         let s = summary(&run);
         assert_eq!(row["outcome"], s["outcome"].as_str().unwrap());
-        let err = f(&s, &["final_rates", "MS", "error_mps"]);
-        let err_w = f(&s, &["final_rates", "MS", "error_degps"]);
-        let want = s["final_rates"]["MS"]["want"].as_array().unwrap();
+        let err = f(&s, &["delivered_rates", "MS", "error_mps"]);
+        let err_w = f(&s, &["delivered_rates", "MS", "error_degps"]);
+        let want = s["delivered_rates"]["MS"]["want"].as_array().unwrap();
         let w = |k: usize| want[k].as_float().unwrap();
         let tol_v = (0.05 * w(0).hypot(w(1))).max(0.2e-3);
         let tol_w = (0.05 * w(2).abs()).max(0.02);

@@ -81,7 +81,17 @@ fn assert_meets_the_strategy(dir: &std::path::Path) {
         .unwrap();
     assert!(captures > 0, "no docking captured");
     let s = summary(dir);
-    let rates = s["final_rates"].as_table().expect("final_rates");
+    // Just after the table's last pickup or release (no drag or tilt here: the same at
+    // the end of the run, checked too).
+    let rates = s["delivered_rates"].as_table().expect("delivered_rates");
+    assert_eq!(
+        rates.keys().collect::<Vec<_>>(),
+        s["final_rates"]
+            .as_table()
+            .unwrap()
+            .keys()
+            .collect::<Vec<_>>()
+    );
     assert!(!rates.is_empty());
     for (sys, r) in rates {
         let r = r.as_table().unwrap();
@@ -105,6 +115,11 @@ fn assert_meets_the_strategy(dir: &std::path::Path) {
             tw
         );
         assert!(ev <= tv && ew <= tw, "{sys}: {ev} m/s, {ew} deg/s");
+        let end = f(&s, &["final_rates", sys, "error_mps"]);
+        assert!(
+            (end - ev).abs() < 1e-9,
+            "{sys}: {end} at the end, {ev} when let go"
+        );
     }
 }
 

@@ -162,12 +162,18 @@ fn thruster_points(sim: &PlantSim) -> [[f64; 2]; 2] {
 
 /// In lockstep, the plant's wait for the recorder: a tick is served only when the
 /// recorder's progress is within [`RECORDER_LAG`] ticks, so nothing it records is lost
-/// however fast the rig runs. Without a recorder (no progress ever published: a test, a
-/// bench) or in realtime (the hardware does not wait) it does not hold. A recorder that
-/// stops advancing holds each tick for at most the lockstep timeout, reported.
+/// however fast the rig runs. With a recorder in the process list its first progress is
+/// awaited too (the recorder runs at a lower priority: on a loaded machine the plant
+/// would otherwise run hundreds of ticks ahead before the recorder's first sample came,
+/// and the buffers would drop them). Without a recorder (a process list without one, a
+/// test, a bench) or in realtime (the hardware does not wait) it does not hold. A
+/// recorder that stops advancing holds each tick for at most the lockstep timeout,
+/// reported; one that never reports is not waited for again.
 struct RecorderGate {
     progress: Option<Sub<RecorderProgress>>,
     recorded: Option<u64>,
+    /// A recorder is in the process list and has not yet failed to report.
+    expected: bool,
     timeout: Duration,
     late: u64,
 }
@@ -178,9 +184,15 @@ impl RecorderGate {
             Clock::Lockstep => Some(p.node.reader(&topics::RECORDER)?),
             Clock::Realtime => None,
         };
+        let expected = p
+            .rig
+            .process_list()
+            .iter()
+            .any(|e| e.role == float_shared::rig::processes::Role::Recorder);
         Ok(Self {
             progress,
             recorded: None,
+            expected,
             timeout: Duration::from_secs_f64(p.rig.lockstep_timeout_ms * 1e-3),
             late: 0,
         })
@@ -197,12 +209,19 @@ impl RecorderGate {
                 self.recorded = Some(s.stamp.tick);
             }
             match self.recorded {
-                None => return Ok(()),
+                None if !self.expected || tick <= RECORDER_LAG => return Ok(()),
                 Some(r) if r + RECORDER_LAG >= tick => return Ok(()),
-                Some(_) => {}
+                _ => {}
             }
             let now = Instant::now();
             if now >= deadline || !p.running() {
+                if self.recorded.is_none() {
+                    self.expected = false;
+                    eprintln!(
+                        "plant: tick {tick}: no progress from the recorder in the process \
+                         list; not waiting for it"
+                    );
+                }
                 self.late += 1;
                 if self.late <= 3 {
                     eprintln!(

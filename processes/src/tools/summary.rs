@@ -9,7 +9,7 @@ use float_shared::geom::{wrap_angle, Pose};
 use float_shared::records::summary::{
     FinalRates, Placement, ProcessEnd, Processes, Restart, Restarts, Summary,
 };
-use float_shared::records::{last_group, BodyRow, BODIES, SYSTEMS};
+use float_shared::records::{last_group, BodyRow, BODIES, PLANT_EVENTS, SYSTEMS};
 use float_shared::rig::RigConfig;
 use float_shared::scenario::{Scenario, Step};
 use float_shared::wire::Health;
@@ -114,6 +114,33 @@ fn final_rates(sc: &Scenario, rows: &[BodyRow]) -> BTreeMap<String, FinalRates> 
     out
 }
 
+/// The rows of `systems.csv` of MS and AS at the first tick after the robot let go of
+/// each for the last time (MS's last pickup, AS's last release, from `plant_events.csv`);
+/// none for a table never let go. Streamed (bounded memory).
+fn delivered(dir: &Path) -> Result<Vec<BodyRow>, float_shared::records::TableError> {
+    let mut last: BTreeMap<String, f64> = BTreeMap::new();
+    if PLANT_EVENTS.path(dir).exists() {
+        PLANT_EVENTS.for_each(dir, |e, _| {
+            if let (Some(table), "pickup" | "release") = (&e.table, e.event.as_str()) {
+                if (table == "MS") == (e.event == "pickup") {
+                    last.insert(table.clone(), e.t);
+                }
+            }
+            Ok(())
+        })?;
+    }
+    let mut out: Vec<BodyRow> = Vec::new();
+    SYSTEMS.for_each(dir, |r, _| {
+        if let Some(&t) = last.get(&r.name) {
+            if r.t > t + 1e-9 && !out.iter().any(|o| o.name == r.name) {
+                out.push(r);
+            }
+        }
+        Ok(())
+    })?;
+    Ok(out)
+}
+
 /// Writes `summary.toml` into `dir` and returns a human-readable version.
 #[allow(clippy::too_many_arguments)]
 pub fn write(
@@ -137,6 +164,7 @@ pub fn write(
         real_time_factor: None,
         placement: BTreeMap::new(),
         final_rates: BTreeMap::new(),
+        delivered_rates: BTreeMap::new(),
         processes: Processes {
             stop_order: exits.iter().map(|(n, _)| n.clone()).collect(),
             each: BTreeMap::new(),
@@ -166,6 +194,7 @@ pub fn write(
     }
     if SYSTEMS.path(dir).exists() {
         summary.final_rates = final_rates(sc, &last_group(&SYSTEMS, dir)?);
+        summary.delivered_rates = final_rates(sc, &delivered(dir)?);
     }
     for (n, how) in exits {
         let h = healths

@@ -28,9 +28,15 @@ pub struct Summary {
     /// Each released part against its slot on the assembly table, at the end.
     #[serde(default)]
     pub placement: BTreeMap<String, Placement>,
-    /// The final rates of MS and AS against the strategy's.
+    /// The rates of MS and AS at the end of the run against the strategy's.
     #[serde(default)]
     pub final_rates: BTreeMap<String, FinalRates>,
+    /// The rates of MS and AS just after the robot let go of each for the last time (the
+    /// first tick after MS's last pickup, after AS's last release) against the
+    /// strategy's: what the closed loop gave the table. They differ from `final_rates` by
+    /// what drag and tilt did to the drifting table since.
+    #[serde(default)]
+    pub delivered_rates: BTreeMap<String, FinalRates>,
     /// How each process ended, in stop order.
     pub processes: Processes,
     /// Processes restarted during the run.

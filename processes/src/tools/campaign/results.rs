@@ -146,7 +146,8 @@ pub fn read_run(
     // outcome is no ratio: a run not done failed whatever its errors).
     let mut ratios = [f64::NAN; 6];
     for (k, sys) in ["MS", "AS"].into_iter().enumerate() {
-        let Some(f) = s.final_rates.get(sys) else {
+        // What the closed loop gave the table (drag and tilt change it afterwards).
+        let Some(f) = s.delivered_rates.get(sys) else {
             continue;
         };
         let want_v = f.want[0].hypot(f.want[1]);
