@@ -169,7 +169,21 @@ fn iceoryx2s_own_tools_see_every_service_and_node_of_a_running_rig() {
                 .iter()
                 .any(|(k, s)| k == "PublishSubscribe" && s == n)
         };
-        if want.iter().all(|w| seen(w)) {
+        // The driver contract's wake-ups: every boundary service has its `.ready` event
+        // (created just after its publisher: waited for too).
+        let ready = [
+            services::HW_PSD,
+            services::HW_ENCODERS,
+            services::HW_VALVES,
+            services::HW_SERVOS,
+        ]
+        .iter()
+        .all(|s| {
+            listed
+                .iter()
+                .any(|(k, n)| k == "Event" && *n == services::ready(s))
+        });
+        if want.iter().all(|w| seen(w)) && ready {
             break listed;
         }
         if let Some(st) = up.0.try_wait().unwrap() {
@@ -182,7 +196,7 @@ fn iceoryx2s_own_tools_see_every_service_and_node_of_a_running_rig() {
         std::thread::sleep(Duration::from_millis(200));
     };
     println!("iox2 service list: {} services", listed.len());
-    // The driver contract's wake-ups: every boundary service has its `.ready` event.
+    // Every boundary service's `.ready` event, listed.
     for s in [
         services::HW_PSD,
         services::HW_ENCODERS,
