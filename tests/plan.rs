@@ -152,6 +152,79 @@ fn each_pdk_and_pdr_reaches_the_strategy_rates() {
     assert!((as_.vx - 0.003).abs() < 1e-6 && (as_.vy + 0.002).abs() < 1e-6);
 }
 
+/// Every scenario shipped in `config/scenarios/` planned by the real `float plan`, and
+/// its record through the same checks as the default's: momentum exact outside
+/// propulsion and changed by the thrust impulse inside, every velocity the derivative of
+/// its pose, each PDK and PDR at its strategy rates.
+#[test]
+fn every_shipped_scenario_plans_and_passes_the_record_checks() {
+    let mut names: Vec<PathBuf> = std::fs::read_dir(repo().join("config/scenarios"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    names.sort();
+    assert!(names.len() >= 4, "{names:?}");
+    for path in names {
+        let name = path.file_stem().unwrap().to_str().unwrap().to_string();
+        let dir = Path::new(env!("CARGO_TARGET_TMPDIR")).join(format!("plan-{name}"));
+        let out = float(&[
+            "plan",
+            path.to_str().unwrap(),
+            "--out",
+            dir.to_str().unwrap(),
+            "--dt",
+            &DT.to_string(),
+        ]);
+        assert!(
+            out.status.success(),
+            "{name}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let sc = float_shared::scenario::Scenario::from_file(&path).unwrap();
+        let events = read_events(&dir.join("events.csv"));
+        let starts: Vec<f64> = events
+            .iter()
+            .filter(|e| e["event"] == "start" && e["primitive"].starts_with('P'))
+            .map(|e| e["t"].parse().unwrap())
+            .collect();
+        let m = check_momentum(&dir, ThrustHold::Linear, &starts);
+        assert!(m.bursts >= 2 && m.largest_impulse > 1e-4, "{name}: {m}");
+        assert!(m.free_p < 1e-9 && m.free_l < 1e-9, "{name}: {m}");
+        assert!(m.burst_p < 1e-9 && m.burst_l < 1e-6, "{name}: {m}");
+        let marks: Vec<(f64, f64)> = events
+            .iter()
+            .map(|e| e["t"].parse().unwrap())
+            .map(|t| (t, t))
+            .collect();
+        let d = check_derivatives(&dir, &marks, |_| false);
+        assert!(d.checked > 10_000 && d.worst < 1e-7, "{name}: {d}");
+        let mut strategy = 0;
+        for (k, st) in sc.steps.iter().enumerate() {
+            let (want, col) = match st {
+                float_shared::scenario::Step::PDK { ms_rates, .. } => (*ms_rates, "ms"),
+                float_shared::scenario::Step::PDR { as_rates, .. } => (*as_rates, "as"),
+                _ => continue,
+            };
+            let e = events
+                .iter()
+                .find(|e| e["step"] == k.to_string() && e["node"] == "4")
+                .unwrap_or_else(|| panic!("{name}: no node 4 for step {k}"));
+            for (i, c) in ["vx", "vy", "omega"].iter().enumerate() {
+                let got: f64 = e[&format!("{col}_{c}")].parse().unwrap();
+                assert!((got - want[i]).abs() < 1e-6, "{name} step {k}: {c} {got}");
+            }
+            strategy += 1;
+        }
+        println!(
+            "{name}: {strategy} PDK/PDR at their rates; momentum outside propulsion {:.1e} \
+             {:.1e}, impulse {:.1e} {:.1e}; derivatives {:.1e} over {} samples",
+            m.free_p, m.free_l, m.burst_p, m.burst_l, d.worst, d.checked
+        );
+        assert!(strategy >= 2, "{name}");
+    }
+}
+
 /// Writes `text` as `file` in `tmp` and runs `float plan` on it into `tmp/out`, with
 /// `extra` arguments; returns the output folder and the process output.
 fn plan_text(

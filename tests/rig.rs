@@ -108,7 +108,7 @@ fn assert_meets_the_strategy(dir: &std::path::Path) {
         let tv = (0.05 * want[0].hypot(want[1])).max(2e-4);
         let tw = (0.05 * want[2].abs()).max(0.02);
         println!(
-            "{sys} final rates off the strategy by {:.3} mm/s, {:.4} deg/s (bounds {:.2}, {:.3})",
+            "{sys} rates when let go off the strategy by {:.3} mm/s, {:.4} deg/s (bounds {:.2}, {:.3})",
             ev * 1e3,
             ew,
             tv * 1e3,
@@ -153,6 +153,11 @@ fn three_parts_and_two_joins_meet_the_strategy() {
 #[test]
 fn an_off_centre_heavy_table_meets_the_strategy() {
     assert_meets_the_strategy(&scenario_run("heavy_table"));
+}
+
+#[test]
+fn a_single_pick_and_place_meets_the_strategy() {
+    assert_meets_the_strategy(&scenario_run("pick_and_place"));
 }
 
 #[test]
