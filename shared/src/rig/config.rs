@@ -384,10 +384,11 @@ pub struct SupervisorConfig {
     pub max_rate_sigma: f64,
     /// A propulsion is re-planned from the estimate every `replan_period_s` while more
     /// than `replan_until_s` remains before its end (s): the last re-plans correct what
-    /// the estimate has learnt of the drift close to the docking (the capture offsets of
-    /// the shipped scenarios: at most 1.2-1.9 mm with 0.5 s and 1.5 s, up to 2.5 mm
-    /// re-planning once a second, 4 mm and docking misses stopping 4 s before). Defaults
-    /// 0.5 and 1.5.
+    /// the estimate has learnt of the drift close to the docking, and what thrust and
+    /// valve errors did to the approach (the shipped scenarios' capture offsets: at most
+    /// 1.2 mm with 0.5 s and 1.5 s, up to 2.5 mm re-planning once a second; with 5 %
+    /// thrust errors, 9 of 10 runs under 2 mm stopping 0.75 s before, 4 of 10 at 1.5 s).
+    /// Defaults 0.5 and 0.75.
     pub replan_period_s: f64,
     /// See `replan_period_s`.
     pub replan_until_s: f64,
@@ -420,7 +421,7 @@ impl Default for SupervisorConfig {
             max_sigma: 0.01,
             max_rate_sigma: 0.003,
             replan_period_s: 0.5,
-            replan_until_s: 1.5,
+            replan_until_s: 0.75,
             dock_damping_s: 0.3,
             dock_corrections: 2,
             settle_degps: 0.05,
