@@ -9,7 +9,7 @@
 //! - `rigs/NNNN.toml`: run N's rig file (every path absolute), `runs/NNNN/`: its run
 //!   folder (as `float up` writes it), `runs/NNNN.log`: what `float up` printed;
 //! - `results.csv`: a row per finished run (its seed, the drawn values, the outcome,
-//!   whether it met the strategy and on what it failed, the final rate errors, the
+//!   whether it met the strategy and on what it failed, the rate errors when let go, the
 //!   capture offsets, the placement error, valve time, holds, wall time);
 //! - `summary.toml`: the success rate with its 95 % confidence interval, the failures
 //!   per criterion, percentiles, the drawn values by their rank correlation with the

@@ -1,4 +1,4 @@
-//! A campaign's plots: `histograms.svg/png` (the final rate errors, the capture offsets
+//! A campaign's plots: `histograms.svg/png` (the rate errors when each table was let go, the capture offsets
 //! and the valve time over the runs, each with its tolerance) and `success.svg/png`
 //! (every drawn value against the run's margin, success and failure apart: what the
 //! success depends on).
@@ -24,23 +24,23 @@ type Figure = (&'static str, fn(&RunResult) -> f64, Option<usize>);
 
 const HISTOGRAMS: [Figure; 6] = [
     (
-        "MS final rate error (mm/s)",
+        "MS rate error when let go (mm/s)",
         |r| r.rate_err_mmps[0],
         Some(0),
     ),
     (
-        "AS final rate error (mm/s)",
+        "AS rate error when let go (mm/s)",
         |r| r.rate_err_mmps[1],
         Some(2),
     ),
     ("capture offset, largest (mm)", |r| r.capture_mm, Some(4)),
     (
-        "MS final turn-rate error (deg/s)",
+        "MS turn-rate error when let go (deg/s)",
         |r| r.turn_err_degps[0],
         Some(1),
     ),
     (
-        "AS final turn-rate error (deg/s)",
+        "AS turn-rate error when let go (deg/s)",
         |r| r.turn_err_degps[1],
         Some(3),
     ),

@@ -2,8 +2,9 @@
 //! folder), whether it met the strategy, and the campaign's figures (`summary.toml`).
 //!
 //! A run **succeeds** when the supervisor finished the scenario (`done`), each table's
-//! final rate is within [`RATE_SHARE`] of the strategy's or [`RATE_FLOOR_MPS`] and
-//! [`RATE_FLOOR_DEGPS`], whichever is larger, and every capture's centering offset is
+//! rate just after it was let go for the last time (`delivered_rates`) is within
+//! [`RATE_SHARE`] of the strategy's or [`RATE_FLOOR_MPS`] and [`RATE_FLOOR_DEGPS`],
+//! whichever is larger, and every capture's centering offset is
 //! under half the latch tolerance. Its **margin** is the largest of the errors over
 //! their tolerances: a run succeeds when it is done with a margin of at most 1.
 
