@@ -1247,6 +1247,38 @@ mod tests {
     }
 
     #[test]
+    fn bad_supervisor_keys_and_a_physics_truth_too_fine_are_named() {
+        let cfg: RigConfig = toml::from_str(
+            "[supervisor]\nreplan_period_s = 0.0\nreplan_until_s = -1.0\n\
+             dock_damping_s = 50.0\nsettle_degps = 0.0\nsettle_max_s = 1e9\n\
+             dock_corrections = 100",
+        )
+        .unwrap();
+        let p = cfg.validate();
+        for key in [
+            "replan_period_s",
+            "replan_until_s",
+            "dock_damping_s",
+            "settle_degps",
+            "settle_max_s",
+            "dock_corrections",
+        ] {
+            let field = format!("supervisor.{key}:");
+            assert!(p.iter().any(|m| m.starts_with(&field)), "{key}: {p:?}");
+        }
+        // 1000 physics steps a tick: more than the physics-rate truth's buffer holds.
+        let cfg: RigConfig = toml::from_str(
+            "control_rate_hz = 10.0\nphysics_rate_hz = 10000.0\n[plant]\ntruth = \"physics\"",
+        )
+        .unwrap();
+        let p = cfg.validate();
+        assert!(p.iter().any(|m| m.starts_with("plant.truth:")), "{p:?}");
+        let ok: RigConfig = toml::from_str("[plant]\ntruth = \"physics\"").unwrap();
+        assert!(ok.validate().is_empty(), "{:?}", ok.validate());
+        assert!(toml::from_str::<RigConfig>("[plant]\ntruth = \"always\"").is_err());
+    }
+
+    #[test]
     fn unknown_keys_are_rejected() {
         assert!(toml::from_str::<RigConfig>("[plant]\nfriction = 1").is_err());
     }
