@@ -570,13 +570,7 @@ fn holds(dir: &Path) -> Vec<(f64, f64)> {
 /// An L assembly with PSD faults; returns the run folder after checking it completed.
 fn psd_fault_run(tag: &str, faults: &str) -> std::path::PathBuf {
     let rig = lockstep_rig(tag, faults);
-    let (dir, out) = rig.up("run");
-    assert!(
-        out.status.success(),
-        "{}\n{}",
-        String::from_utf8_lossy(&out.stderr),
-        std::fs::read_to_string(dir.join("summary.toml")).unwrap_or_default()
-    );
+    let dir = rig.up_ok("run");
     let s = summary(&dir);
     assert_eq!(s["outcome"].as_str(), Some("done"));
     assert_recovered(tag, &s, 0.5, 0.1);

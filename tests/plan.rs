@@ -67,11 +67,7 @@ fn momentum_is_conserved_outside_propulsion_and_changes_by_the_thrust_impulse() 
     let dir = default_run();
     // A propulsion's thrust starts with a jump at its start event.
     let events = read_events(&dir.join("events.csv"));
-    let starts: Vec<f64> = events
-        .iter()
-        .filter(|e| e["event"] == "start" && e["primitive"].starts_with('P'))
-        .map(|e| e["t"].parse().unwrap())
-        .collect();
+    let starts = propulsion_starts(&events);
     assert_eq!(starts.len(), 3, "two PDK and one PDR");
     let r = check_momentum(dir, ThrustHold::Linear, &starts);
     println!("{r}");
@@ -98,11 +94,7 @@ fn every_velocity_is_the_derivative_of_its_pose() {
     let dir = default_run();
     let events = read_events(&dir.join("events.csv"));
     // Impulses and the ends of primitives (where accelerations jump) are excluded.
-    let marks: Vec<(f64, f64)> = events
-        .iter()
-        .map(|e| e["t"].parse().unwrap())
-        .map(|t| (t, t))
-        .collect();
+    let marks = event_marks(&events);
     let r = check_derivatives(dir, &marks, |_| false);
     println!("{r}");
     assert!(r.checked > 100_000);
@@ -111,10 +103,28 @@ fn every_velocity_is_the_derivative_of_its_pose() {
     assert!(r.worst < 1e-7, "{}", r.worst);
 }
 
-#[test]
-fn each_pdk_and_pdr_reaches_the_strategy_rates() {
-    let dir = default_run();
-    let sc = float_shared::scenario::Scenario::default_l_assembly().unwrap();
+/// The start times of the propulsions (where the thrust jumps) in `events.csv` rows.
+fn propulsion_starts(events: &[std::collections::BTreeMap<String, String>]) -> Vec<f64> {
+    events
+        .iter()
+        .filter(|e| e["event"] == "start" && e["primitive"].starts_with('P'))
+        .map(|e| e["t"].parse().unwrap())
+        .collect()
+}
+
+/// Every event's time as an interval to leave out of the derivative check (impulses and
+/// the ends of primitives, where accelerations jump).
+fn event_marks(events: &[std::collections::BTreeMap<String, String>]) -> Vec<(f64, f64)> {
+    events
+        .iter()
+        .map(|e| e["t"].parse().unwrap())
+        .map(|t| (t, t))
+        .collect()
+}
+
+/// Checks that every PDK and PDR of `sc` ends (node 4 in `events.csv` of `dir`) at its
+/// strategy rates, to 1e-6, and that those are not all zero; returns how many.
+fn strategy_rates_met(dir: &Path, sc: &float_shared::scenario::Scenario, name: &str) -> usize {
     let events = read_events(&dir.join("events.csv"));
     let mut checked = 0;
     for (k, st) in sc.steps.iter().enumerate() {
@@ -126,24 +136,28 @@ fn each_pdk_and_pdr_reaches_the_strategy_rates() {
         let e = events
             .iter()
             .find(|e| e["step"] == k.to_string() && e["node"] == "4")
-            .unwrap_or_else(|| panic!("no node 4 for step {k}"));
-        let got = [
-            e[&format!("{col}_vx")].parse::<f64>().unwrap(),
-            e[&format!("{col}_vy")].parse::<f64>().unwrap(),
-            e[&format!("{col}_omega")].parse::<f64>().unwrap(),
-        ];
+            .unwrap_or_else(|| panic!("{name}: no node 4 for step {k}"));
+        let got = ["vx", "vy", "omega"].map(|c| e[&format!("{col}_{c}")].parse::<f64>().unwrap());
         for i in 0..3 {
             assert!(
                 (got[i] - want[i]).abs() < 1e-6,
-                "step {k}: {got:?} vs {want:?}"
+                "{name} step {k}: {got:?} vs {want:?}"
             );
         }
         assert!(
             want.iter().any(|w| *w != 0.0),
-            "the strategy's rates are not all zero"
+            "{name}: the strategy's rates are not all zero"
         );
         checked += 1;
     }
+    checked
+}
+
+#[test]
+fn each_pdk_and_pdr_reaches_the_strategy_rates() {
+    let dir = default_run();
+    let sc = float_shared::scenario::Scenario::default_l_assembly().unwrap();
+    let checked = strategy_rates_met(dir, &sc, "l_assembly");
     assert_eq!(checked, 3);
     // The table rates then stay: the last systems.csv row has the final strategy rates.
     let (_, sys) = read_bodies(&dir.join("systems.csv"));
@@ -183,39 +197,15 @@ fn every_shipped_scenario_plans_and_passes_the_record_checks() {
         );
         let sc = float_shared::scenario::Scenario::from_file(&path).unwrap();
         let events = read_events(&dir.join("events.csv"));
-        let starts: Vec<f64> = events
-            .iter()
-            .filter(|e| e["event"] == "start" && e["primitive"].starts_with('P'))
-            .map(|e| e["t"].parse().unwrap())
-            .collect();
+        let starts = propulsion_starts(&events);
         let m = check_momentum(&dir, ThrustHold::Linear, &starts);
         assert!(m.bursts >= 2 && m.largest_impulse > 1e-4, "{name}: {m}");
         assert!(m.free_p < 1e-9 && m.free_l < 1e-9, "{name}: {m}");
         assert!(m.burst_p < 1e-9 && m.burst_l < 1e-6, "{name}: {m}");
-        let marks: Vec<(f64, f64)> = events
-            .iter()
-            .map(|e| e["t"].parse().unwrap())
-            .map(|t| (t, t))
-            .collect();
+        let marks = event_marks(&events);
         let d = check_derivatives(&dir, &marks, |_| false);
         assert!(d.checked > 10_000 && d.worst < 1e-7, "{name}: {d}");
-        let mut strategy = 0;
-        for (k, st) in sc.steps.iter().enumerate() {
-            let (want, col) = match st {
-                float_shared::scenario::Step::PDK { ms_rates, .. } => (*ms_rates, "ms"),
-                float_shared::scenario::Step::PDR { as_rates, .. } => (*as_rates, "as"),
-                _ => continue,
-            };
-            let e = events
-                .iter()
-                .find(|e| e["step"] == k.to_string() && e["node"] == "4")
-                .unwrap_or_else(|| panic!("{name}: no node 4 for step {k}"));
-            for (i, c) in ["vx", "vy", "omega"].iter().enumerate() {
-                let got: f64 = e[&format!("{col}_{c}")].parse().unwrap();
-                assert!((got - want[i]).abs() < 1e-6, "{name} step {k}: {c} {got}");
-            }
-            strategy += 1;
-        }
+        let strategy = strategy_rates_met(&dir, &sc, &name);
         println!(
             "{name}: {strategy} PDK/PDR at their rates; momentum outside propulsion {:.1e} \
              {:.1e}, impulse {:.1e} {:.1e}; derivatives {:.1e} over {} samples",

@@ -22,12 +22,7 @@ fn l_run() -> &'static (TestRig, PathBuf) {
             "clock = \"lockstep\"\nseed = 3",
             None,
         );
-        let (dir, out) = rig.up("a");
-        assert!(
-            out.status.success(),
-            "float up failed: {}",
-            String::from_utf8_lossy(&out.stderr)
-        );
+        let dir = rig.up_ok("a");
         (rig, dir)
     })
 }

@@ -19,13 +19,7 @@ fn l_run() -> &'static (TestRig, PathBuf) {
             "clock = \"lockstep\"\nseed = 7",
             None,
         );
-        let (dir, out) = rig.up("a");
-        assert!(
-            out.status.success(),
-            "float up failed: {}\n{}",
-            String::from_utf8_lossy(&out.stderr),
-            std::fs::read_to_string(dir.join("summary.toml")).unwrap_or_default()
-        );
+        let dir = rig.up_ok("a");
         (rig, dir)
     })
 }
@@ -134,13 +128,7 @@ fn scenario_run(name: &str) -> PathBuf {
         "clock = \"lockstep\"\nseed = 3",
         Some(&text),
     );
-    let (dir, out) = rig.up("a");
-    assert!(
-        out.status.success(),
-        "float up failed: {}\n{}",
-        String::from_utf8_lossy(&out.stderr),
-        std::fs::read_to_string(dir.join("summary.toml")).unwrap_or_default()
-    );
+    let dir = rig.up_ok("a");
     assert_eq!(summary(&dir)["outcome"].as_str(), Some("done"));
     dir
 }
@@ -367,12 +355,7 @@ fn a_realtime_run_completes_with_its_timing_figures() {
         "clock = \"realtime\"",
         Some(&scenario),
     );
-    let (dir, out) = rig.up("a");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let dir = rig.up_ok("a");
     let s = summary(&dir);
     let (wall, sim, rtf) = (
         f(&s, &["wall_s"]),
@@ -501,12 +484,7 @@ fn the_physics_rate_truth_keeps_momentum_exact_through_the_rig() {
          kp = 1000.0\nkd = 6.0\nmax_torque = 50.0\nmax_rate = 5.0",
         Some(&sc),
     );
-    let (dir, out) = rig.up("a");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let dir = rig.up_ok("a");
     assert_eq!(summary(&dir)["outcome"].as_str(), Some("done"));
     let physics =
         float_shared::records::read_groups(&float_shared::records::BODIES_PHYSICS, &dir).unwrap();

@@ -176,6 +176,19 @@ impl TestRig {
         (out_dir, out)
     }
 
+    /// [`TestRig::up`], asserting that `float up` succeeded (its standard error and the
+    /// run's `summary.toml` in the message if not); returns the run folder.
+    pub fn up_ok(&self, run: &str) -> PathBuf {
+        let (dir, out) = self.up(run);
+        assert!(
+            out.status.success(),
+            "float up failed: {}\n{}",
+            String::from_utf8_lossy(&out.stderr),
+            std::fs::read_to_string(dir.join("summary.toml")).unwrap_or_default()
+        );
+        dir
+    }
+
     /// Starts `float up` on the rig into the run folder `run` without waiting; its
     /// standard output and error go to `run.out` beside the run folder.
     pub fn spawn_up(&self, run: &str, extra: &[&str]) -> (PathBuf, Child) {

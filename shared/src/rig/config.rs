@@ -1065,37 +1065,49 @@ impl RigConfig {
         pos(s.zeta, "supervisor.zeta", &mut out);
         pos(s.max_sigma, "supervisor.max_sigma", &mut out);
         pos(s.max_rate_sigma, "supervisor.max_rate_sigma", &mut out);
-        if !s.replan_period_s.is_finite() || !(0.05..=60.0).contains(&s.replan_period_s) {
-            out.push(format!(
-                "supervisor.replan_period_s: must be within 0.05-60 s (got {}): each re-plan \
-                 takes about a millisecond of the supervisor's cycle",
-                s.replan_period_s
-            ));
-        }
-        nonneg(s.replan_until_s, "supervisor.replan_until_s", &mut out);
-        nonneg(s.dock_damping_s, "supervisor.dock_damping_s", &mut out);
-        if s.dock_damping_s > 5.0 {
-            out.push(format!(
-                "supervisor.dock_damping_s: must be at most 5 s (got {}): a setpoint that far \
-                 off the posture is no longer damping",
-                s.dock_damping_s
-            ));
-        }
-        if s.dock_corrections > 20 {
-            out.push(format!(
-                "supervisor.dock_corrections: must be at most 20 (got {})",
-                s.dock_corrections
-            ));
-        }
+        // The docked waits and the re-plans: bounded, so that no value keeps a step going
+        // for hours or the supervisor re-planning every cycle.
+        let within = |v: f64, (lo, hi): (f64, f64), p: &str, why: &str, out: &mut Vec<String>| {
+            if !v.is_finite() || !(lo..=hi).contains(&v) {
+                out.push(format!("{p}: must be within {lo}-{hi}{why} (got {v})"));
+            }
+        };
+        within(
+            s.replan_period_s,
+            (0.05, 60.0),
+            "supervisor.replan_period_s",
+            " s: each re-plan takes about a millisecond of the supervisor's cycle",
+            &mut out,
+        );
+        within(
+            s.replan_until_s,
+            (0.0, 60.0),
+            "supervisor.replan_until_s",
+            " s",
+            &mut out,
+        );
+        within(
+            s.dock_damping_s,
+            (0.0, 5.0),
+            "supervisor.dock_damping_s",
+            " s: a setpoint that far off the posture is no longer damping",
+            &mut out,
+        );
+        within(
+            f64::from(s.dock_corrections),
+            (0.0, 20.0),
+            "supervisor.dock_corrections",
+            "",
+            &mut out,
+        );
         pos(s.settle_degps, "supervisor.settle_degps", &mut out);
-        nonneg(s.settle_max_s, "supervisor.settle_max_s", &mut out);
-        if s.settle_max_s > 600.0 {
-            out.push(format!(
-                "supervisor.settle_max_s: must be at most 600 s (got {}): a docked swing that \
-                 has not died out in ten minutes will not",
-                s.settle_max_s
-            ));
-        }
+        within(
+            s.settle_max_s,
+            (0.0, 600.0),
+            "supervisor.settle_max_s",
+            " s: a docked swing that has not died out in ten minutes will not",
+            &mut out,
+        );
         let a = &self.actuator;
         nonneg(a.min_on_ms, "actuator.min_on_ms", &mut out);
         nonneg(a.valve_open_ms, "actuator.valve_open_ms", &mut out);

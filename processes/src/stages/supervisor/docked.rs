@@ -44,6 +44,13 @@ pub(super) const RATE_TOL: (f64, f64, f64) = (1e-4, 0.01 * std::f64::consts::PI 
 /// tick or two of the lift (s).
 const TO_RELEASE_S: f64 = 0.35;
 
+/// Whether an error `(e_v, e_w)` of the table's rates is within [`RATE_TOL`] of `want`.
+pub(super) fn within_tolerance(want: &[f64; 3], (e_v, e_w): (DVec2, f64)) -> bool {
+    let (tv, tw, frac) = RATE_TOL;
+    let speed = DVec2::new(want[0], want[1]).length();
+    e_v.length() <= tv.max(frac * speed) && e_w.abs() <= tw.max(frac * want[2].abs())
+}
+
 /// `omega x r` in the plane.
 fn cross(omega: f64, r: DVec2) -> DVec2 {
     DVec2::new(-omega * r.y, omega * r.x)
@@ -113,13 +120,6 @@ impl Supervisor {
             DVec2::new(dock.want[0], dock.want[1]) - v_then,
             dock.want[2] - omega,
         ))
-    }
-
-    /// Whether an error is within [`RATE_TOL`] of `want`.
-    pub(super) fn within(&self, dock: &DockPlan, (e_v, e_w): (DVec2, f64)) -> bool {
-        let (tv, tw, frac) = RATE_TOL;
-        let speed = DVec2::new(dock.want[0], dock.want[1]).length();
-        e_v.length() <= tv.max(frac * speed) && e_w.abs() <= tw.max(frac * dock.want[2].abs())
     }
 
     /// The push that removes the error `(e_v, e_w)` over [`PUSH_S`]: the nozzle forces,

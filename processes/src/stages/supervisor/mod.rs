@@ -3,23 +3,24 @@
 //! Each step is planned with the FLOAT core (`plan::run_from`) from the estimated state
 //! at its start; propulsions are re-planned every `replan_period_s` while more than
 //! `replan_until_s` remains, so the docking pose follows the estimated drift of the
-//! target table. The plan is tracked with feedforward (the cubic's acceleration) plus PD feedback on the
-//! estimated `X_RS`, allocated to the nozzles; self motions send the joint path as
-//! setpoints. Docking is done by lowering the prismatic joint at the planned docking
-//! time: the plant's latch captures when the gripper (or held part) is within its
-//! tolerance; docked, the pickup or release waits past the dwell until the joints have
-//! settled (`settle`). The end of each phase is detected from the estimates and the switches
-//! (latch, gripper, prismatic); pickup, release and join are announced on the status so
-//! the estimator changes its systems at the same instant.
+//! target table. The plan is tracked with feedforward (the cubic's acceleration) plus PD
+//! feedback on the estimated `X_RS`, allocated to the nozzles; self motions send the
+//! joint path as setpoints. Docking is done by lowering the prismatic joint at the
+//! planned docking time: the plant's latch captures when the gripper (or held part) is
+//! within its tolerance; docked, the swing is damped, and the pickup or release waits past
+//! the dwell until the joints have settled and the table's rates have been measured and
+//! corrected (`docked`). The end of each phase is detected from the estimates and the
+//! switches (latch, gripper, prismatic); pickup, release and join are announced on the
+//! status so the estimator changes its systems at the same instant.
 //!
 //! # Where it is
 //!
 //! This file holds the [`Supervisor`] with its inputs and outputs, its constructor and
 //! accessors, and the cycle ([`Supervisor::step`], [`Supervisor::update`]); the rest is
 //! split by concern: `phase` (the phases of a step and what ends each), `planning`
-//! (planning a step from the estimate, and the re-plans of a propulsion), `settle` (the
-//! docked joints' rates fitted over a window), `tracking`
-//! (feedforward plus PD on the plan, allocated to the nozzles), `hold` (holding on a bad
+//! (planning a step from the estimate, and the re-plans of a propulsion), `docked` (the
+//! docked table's rates measured and corrected), `settle` (the fits it relies on: the
+//! joints' rates, the table's twist), `tracking` (feedforward plus PD on the plan, allocated to the nozzles), `hold` (holding on a bad
 //! or missing estimate, and resuming the step after it), `events` (the log lines, the
 //! announced events and the membership).
 
@@ -319,18 +320,19 @@ impl Supervisor {
         let tick = est.stamp.tick;
         self.nozzles = [0.0; 8];
         self.hold_or_resume(t, tick, est);
-        if self.docked_arm().is_some() {
-            self.settle.push(t, est.q);
-        }
-        if let Phase::Dwell {
-            dock,
-            fix: Fix::Measure,
-            ..
-        } = &self.phase
-        {
-            self.twist.push(t, est.x[1 + dock.table.index()]);
-        }
         if !self.holding {
+            // The docked fits take only estimates good enough to act on.
+            if self.docked_arm().is_some() {
+                self.settle.push(t, est.q);
+            }
+            if let Phase::Dwell {
+                dock,
+                fix: Fix::Measure,
+                ..
+            } = &self.phase
+            {
+                self.twist.push(t, est.x[1 + dock.table.index()]);
+            }
             self.advance(t, tick, est, enc);
         }
         self.status.stamp = est.stamp;

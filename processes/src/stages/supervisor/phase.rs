@@ -9,6 +9,7 @@ use float_shared::plan::Motion;
 use float_shared::wire::{set_msg, EncoderFrame, Estimate, EventKind, RunState};
 use float_shared::world::{Dock, World};
 
+use super::docked::within_tolerance;
 use super::Supervisor;
 
 /// Where the current step stands.
@@ -314,7 +315,7 @@ impl Supervisor {
             return; // the twist's window is not full yet
         }
         if let Some(e) = err {
-            if fixes < self.cfg.dock_corrections && !self.within(&dock, e) {
+            if fixes < self.cfg.dock_corrections && !within_tolerance(&dock.want, e) {
                 if let Some(push) = self.push_for(est, &dock, e) {
                     self.note(
                         t,
