@@ -568,19 +568,20 @@ fn holds(dir: &Path) -> Vec<(f64, f64)> {
 }
 
 /// An L assembly with PSD faults; returns the run folder after checking it completed.
-fn psd_fault_run(tag: &str, faults: &str) -> std::path::PathBuf {
+/// The run's rig (its folder is removed when the test is over) and the run folder.
+fn psd_fault_run(tag: &str, faults: &str) -> (TestRig, std::path::PathBuf) {
     let rig = lockstep_rig(tag, faults);
     let dir = rig.up_ok("run");
     let s = summary(&dir);
     assert_eq!(s["outcome"].as_str(), Some("done"));
     assert_recovered(tag, &s, 0.5, 0.1);
-    dir
+    (rig, dir)
 }
 
 #[test]
 fn psd_dropout_of_one_bulb_for_a_second() {
     // Bulb 0 of the robot, in the first propulsion (4 s to 25 s).
-    let dir = psd_fault_run(
+    let (_rig, dir) = psd_fault_run(
         "drop1",
         "[[fault]]\nkind = \"psd_dropout\"\nat_s = 10.0\nfor_s = 1.0\nbulbs = [0]\n",
     );
@@ -599,7 +600,7 @@ fn psd_dropout_of_one_bulb_for_a_second() {
 
 #[test]
 fn psd_dropout_of_all_bulbs_for_a_second() {
-    let dir = psd_fault_run(
+    let (_rig, dir) = psd_fault_run(
         "dropall",
         "[[fault]]\nkind = \"psd_dropout\"\nat_s = 10.0\nfor_s = 1.0\n",
     );
@@ -640,7 +641,7 @@ fn psd_dropout_of_all_bulbs_for_a_second() {
 #[test]
 fn a_burst_of_psd_outliers() {
     // Bulb 2 (the material table) seen 3 cm off for 0.3 s.
-    let dir = psd_fault_run(
+    let (_rig, dir) = psd_fault_run(
         "outlier",
         "[[fault]]\nkind = \"psd_outlier\"\nat_s = 12.0\nfor_s = 0.3\nbulbs = [2]\noffset_m = [0.03, 0.0]\n",
     );

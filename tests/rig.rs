@@ -118,8 +118,8 @@ fn assert_meets_the_strategy(dir: &std::path::Path) {
 }
 
 /// One of the shipped scenarios of `config/scenarios/`, closed loop with the default
-/// rig's noise, lockstep.
-fn scenario_run(name: &str) -> PathBuf {
+/// rig's noise, lockstep: its rig (the folder goes when the test is over) and run folder.
+fn scenario_run(name: &str) -> (TestRig, PathBuf) {
     let text =
         std::fs::read_to_string(repo().join(format!("config/scenarios/{name}.toml"))).unwrap();
     let rig = TestRig::new(
@@ -130,27 +130,27 @@ fn scenario_run(name: &str) -> PathBuf {
     );
     let dir = rig.up_ok("a");
     assert_eq!(summary(&dir)["outcome"].as_str(), Some("done"));
-    dir
+    (rig, dir)
 }
 
 #[test]
 fn three_parts_and_two_joins_meet_the_strategy() {
-    assert_meets_the_strategy(&scenario_run("u_shape"));
+    assert_meets_the_strategy(&scenario_run("u_shape").1);
 }
 
 #[test]
 fn an_off_centre_heavy_table_meets_the_strategy() {
-    assert_meets_the_strategy(&scenario_run("heavy_table"));
+    assert_meets_the_strategy(&scenario_run("heavy_table").1);
 }
 
 #[test]
 fn a_single_pick_and_place_meets_the_strategy() {
-    assert_meets_the_strategy(&scenario_run("pick_and_place"));
+    assert_meets_the_strategy(&scenario_run("pick_and_place").1);
 }
 
 #[test]
 fn rotated_and_drifting_tables_meet_the_strategy() {
-    assert_meets_the_strategy(&scenario_run("drifting_tables"));
+    assert_meets_the_strategy(&scenario_run("drifting_tables").1);
 }
 
 #[test]

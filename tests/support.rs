@@ -255,6 +255,18 @@ impl TestRig {
     }
 }
 
+/// A passing test's rig folder is removed (the suite's runs take gigabytes otherwise);
+/// a failing test's stays for its diagnosis, as every folder does with
+/// `FLOAT_KEEP_TEST_RUNS` set. A rig in a `static` (shared by a file's tests) is never
+/// dropped and stays until the next run of the suite.
+impl Drop for TestRig {
+    fn drop(&mut self) {
+        if !std::thread::panicking() && std::env::var_os("FLOAT_KEEP_TEST_RUNS").is_none() {
+            let _ = std::fs::remove_dir_all(&self.dir);
+        }
+    }
+}
+
 /// Whether the shared-memory file `name` belongs to `domain`: the domain, then the 40 hex
 /// digits of iceoryx2's hash (not another domain that merely starts with this one).
 fn ours(name: &str, domain: &str) -> bool {
