@@ -54,6 +54,7 @@ fn float_bench_completes_and_writes_its_files() {
         "latency_cdf.png",
         "base_iox_unpinned.csv",
         "base_uds_unpinned.csv",
+        "chain.csv",
         "rig/summary.toml",
         "lockstep/summary.toml",
     ] {
@@ -73,6 +74,22 @@ fn float_bench_completes_and_writes_its_files() {
         .unwrap();
     assert!(bench["cycles"].as_integer().unwrap() > 0);
     assert!(bench["lockstep_real_time_factor"].as_float().unwrap() > 0.0);
+    // The bare five-stage chain ran and took every tick back: the rig's end to end has a
+    // ratio to it (a ratio, not a speed: any positive value).
+    let chain = std::fs::read_to_string(out_dir.join("chain.csv")).unwrap();
+    assert!(chain.lines().count() > 10, "{chain}");
+    assert!(bench["e2e_over_chain_p50"].as_float().unwrap() > 0.0);
+    assert!(bench["p50_ns"]["chain"].as_integer().unwrap() > 0);
+    // Every process's CPU time per tick was recorded.
+    for p in ["plant", "psd", "estimator", "supervisor", "actuator"] {
+        assert!(
+            bench["p50_ns"][format!("cpu_{p}").as_str()]
+                .as_integer()
+                .unwrap()
+                > 0,
+            "{p}"
+        );
+    }
     // Every process's kernel counters per tick were taken; the control path writes
     // nothing on the tick (its records go to the recorder over iceoryx2), the recorder
     // does (a count, not a timing: the same on any machine).

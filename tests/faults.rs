@@ -91,10 +91,11 @@ fn pick(seed: u64, lo: u64, hi: u64) -> u64 {
     lo + z % (hi - lo)
 }
 
-/// Ticks the plant has completed (its per-tick timing record).
+/// Ticks the plant has completed (its per-tick timing record: 8 bytes of magic, then 88
+/// per record).
 fn plant_ticks(dir: &Path) -> u64 {
     std::fs::metadata(dir.join("timing_plant.bin"))
-        .map(|m| m.len().saturating_sub(8) / 48)
+        .map(|m| m.len().saturating_sub(8) / 88)
         .unwrap_or(0)
 }
 

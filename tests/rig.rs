@@ -394,6 +394,21 @@ fn float_up_check_validates_without_starting_anything() {
     let out = float(&["up", "--check", bad.to_str().unwrap()]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("physics_rate_hz"));
+    // A priority inversion along the chain: the estimator below the psd that feeds it.
+    let text = std::fs::read_to_string(&rig.rig).unwrap();
+    let inverted = text.replace(
+        "\n[psd]\n",
+        "\n[timing]\nfifo_priority = 10\npriorities = { estimator = 5 }\n[psd]\n",
+    );
+    assert_ne!(inverted, text);
+    std::fs::write(&bad, inverted).unwrap();
+    let out = float(&["up", "--check", bad.to_str().unwrap()]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("priority inversion, the estimator (5) is below the psd (10)"),
+        "{err}"
+    );
     rig.assert_clean();
 }
 

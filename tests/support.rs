@@ -302,7 +302,7 @@ pub fn f(t: &toml::Table, path: &[&str]) -> f64 {
         .unwrap()
 }
 
-/// The ticks of a tick log (`timing_<process>.bin`: 8 bytes of magic, then 48-byte
+/// The ticks of a tick log (`timing_<process>.bin`: 8 bytes of magic, then 88-byte
 /// records whose first field is the tick), complete records only.
 pub fn tick_log_ticks(path: &Path) -> Vec<u64> {
     tick_log_starts(path).into_iter().map(|(t, _)| t).collect()
@@ -314,14 +314,16 @@ pub fn tick_log_starts(path: &Path) -> Vec<(u64, u64)> {
 }
 
 /// The records of a tick log: `[tick, due_ns, start_ns, recv_ns, sent_ns, compute_ns]`
-/// (`recv_ns` 0: the input that ends the hop did not come in time).
+/// (`recv_ns` 0: the input that ends the hop did not come in time), the first six of
+/// each record's eleven `u64` (magic `FLTTICK2`, 88-byte records).
 pub fn tick_log(path: &Path) -> Vec<[u64; 6]> {
     let b = std::fs::read(path).unwrap_or_default();
     if b.len() < 8 {
         return Vec::new();
     }
+    assert_eq!(&b[..8], b"FLTTICK2", "{}: not a tick log", path.display());
     b[8..]
-        .chunks_exact(48)
+        .chunks_exact(88)
         .map(|c| {
             std::array::from_fn(|i| u64::from_le_bytes(c[8 * i..8 * i + 8].try_into().unwrap()))
         })

@@ -74,12 +74,16 @@ pub fn serve(p: &mut Process, sim: &mut PlantSim) -> anyhow::Result<()> {
             }
             enc.send(e)?;
             psd.send(f)?;
-            truth_pub.send(tr)?;
             latch.begin(tick);
             let wait0 = now_ns();
             let deadline = clock.actuation_deadline(tick, Instant::now());
             let valves_ns = p.await_actuation(&valves, &servos, &mut latch, deadline)?;
             let waited = now_ns() - wait0;
+            // The ground truth of the tick's start goes to the recorder after the actuation
+            // came: it is no input of the control path, and sent before the wait it would
+            // delay the stages on a shared CPU.
+            tr.stamp.sent_ns = now_ns();
+            truth_pub.send(tr)?;
             let applied = latch.resolve();
             if !applied.fresh {
                 p.health.stale += 1;
@@ -135,13 +139,17 @@ pub fn serve(p: &mut Process, sim: &mut PlantSim) -> anyhow::Result<()> {
                 break;
             }
             p.health.rejected = sim.rejected();
-            let compute = now_ns() - c0 - waited;
+            let end = now_ns();
+            let compute = end - c0 - waited;
             let cycle = Cycle {
                 sent_ns: sent,
                 recv_ns: Some(valves_ns.unwrap_or(0)),
                 compute_ns: Some(compute),
                 tick: Some(tick),
                 due_ns: clock.due_ns(tick),
+                // Frames made, frames sent, then (after the actuation wait) the step
+                // with its records.
+                parts_ns: [sent - c0, wait0 - sent, end - wait0 - waited],
             };
             p.finish_cycle(e.stamp, c0, cycle)?;
         }

@@ -257,13 +257,16 @@ fn record_layouts() {
         _pad: 110,       // 109 + 1; [u8; 2]
         event: 112,      // 110 + 2; [u8; 96]; end 208
     });
-    layout!(TickRecord, size 48, align 8, holes [], {
+    layout!(TickRecord, size 88, align 8, holes [], {
         tick: 0,         // u64
         due_ns: 8,       // 0 + 8; u64
         start_ns: 16,    // 8 + 8; u64
         recv_ns: 24,     // 16 + 8; u64
         sent_ns: 32,     // 24 + 8; u64
-        compute_ns: 40,  // 32 + 8; u64; end 48
+        compute_ns: 40,  // 32 + 8; u64
+        cpu_ns: 48,      // 40 + 8; u64
+        runq_ns: 56,     // 48 + 8; u64
+        parts_ns: 64,    // 56 + 8; [u64; 3]; end 88
     });
     layout!(RecorderProgress, size 56, align 8, holes [], {
         stamp: 0,        // Stamp
@@ -879,9 +882,12 @@ fn tick_record_bytes() {
         recv_ns: v(3),
         sent_ns: v(4),
         compute_ns: v(5),
+        cpu_ns: v(6),
+        runq_ns: v(7),
+        parts_ns: [v(8), v(9), v(10)],
     };
     let mut e = Le::default();
-    for i in 0..6 {
+    for i in 0..11 {
         e.u64(v(i));
     }
     check("TickRecord", bytes_of(&x), &e);

@@ -109,9 +109,10 @@ enum Cmd {
         /// Do not run the lockstep L assembly.
         #[arg(long)]
         skip_lockstep: bool,
-        /// SCHED_FIFO priority (1-99, with mlockall) for every process and baseline peer;
+        /// SCHED_FIFO from this priority (1-94, with mlockall), rising along the chain
+        /// (`[timing] fifo_priority`), for the rig, the chain and the baseline peers;
         /// 0 = the normal scheduler. Needs root or CAP_SYS_NICE. Default: the rig's.
-        #[arg(long, value_parser = clap::value_parser!(u8).range(0..=99))]
+        #[arg(long, value_parser = clap::value_parser!(u8).range(0..=94))]
         fifo: Option<u8>,
     },
     /// Monte-Carlo campaign: N lockstep runs of the rig, as many at once as --jobs, each

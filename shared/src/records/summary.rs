@@ -181,6 +181,13 @@ pub struct BenchSummary {
     /// Per process: what it asked of the kernel per tick.
     #[serde(default)]
     pub per_tick: BTreeMap<String, PerTick>,
+    /// The rig's end to end over the bare five-stage chain's, at the median (-1: no
+    /// samples).
+    #[serde(default)]
+    pub e2e_over_chain_p50: f64,
+    /// Likewise at the 99th percentile.
+    #[serde(default)]
+    pub e2e_over_chain_p99: f64,
 }
 
 /// `replay_summary.toml` of the replay source: the log played and how the live pipeline

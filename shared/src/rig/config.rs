@@ -5,6 +5,7 @@
 //! Every field has a default; unknown keys are errors; [`RigConfig::validate`] collects
 //! every problem with its path.
 
+use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
@@ -544,6 +545,10 @@ pub struct RecorderConfig {
 /// [`TimingConfig::placement`] is applied in.
 pub const PIPELINE: [&str; 5] = ["plant", "psd", "estimator", "supervisor", "actuator"];
 
+/// The chain in its order of priority under SCHED_FIFO: the psd lowest, the boundary
+/// highest (each stage above the one that feeds it).
+const RISING: [&str; 5] = ["psd", "estimator", "supervisor", "actuator", "plant"];
+
 /// How a process waits for its next input ([`crate::rig::transport::Sub::wait`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
 #[serde(rename_all = "lowercase")]
@@ -647,6 +652,10 @@ fn d_hybrid_spin_us() -> f64 {
     50.0
 }
 
+fn d_hybrid_lead_us() -> f64 {
+    150.0
+}
+
 /// What a [`Fault`] does.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -692,9 +701,15 @@ pub struct TimingConfig {
     /// How every process waits for its input. Default `event`.
     #[serde(default)]
     pub wait: WaitMode,
-    /// With `hybrid`: how long to spin before blocking (us). Default 50.
+    /// With `hybrid`: how long to poll past the expected arrival (or, before the arrival
+    /// is learned and in lockstep, at all) before blocking (us). Default 50.
     #[serde(default = "d_hybrid_spin_us")]
     pub hybrid_spin_us: f64,
+    /// With `hybrid` in realtime: how long before the learned arrival of its input a
+    /// process stops sleeping and starts to poll (us): above the host's oversleep.
+    /// Default 150.
+    #[serde(default = "d_hybrid_lead_us")]
+    pub hybrid_lead_us: f64,
     /// CPU placement of the processes. Default `"none"`.
     #[serde(default)]
     pub placement: Placement,
@@ -702,12 +717,22 @@ pub struct TimingConfig {
     /// receive, send and compute times) for `float bench`. Default false.
     #[serde(default)]
     pub record: bool,
-    /// Real-time scheduling: `SCHED_FIFO` at this priority (1-99) for every process; 0
-    /// keeps the normal scheduler. Needs root or `CAP_SYS_NICE`; a process that cannot
-    /// get it fails to start. Not with `wait = "spin"` (a spinning FIFO process starves
-    /// its core). Default 0.
+    /// Real-time scheduling: `SCHED_FIFO` from this priority (1-94) up; 0 keeps the
+    /// normal scheduler. Along the chain the priorities rise, the boundary highest: psd
+    /// at `fifo_priority`, the estimator one above, the supervisor two, the actuator
+    /// three, the plant (or driver) four; the recorder one below the lowest stage (at
+    /// least 1), so it never preempts a stage. With `wait = "hybrid"` every process
+    /// needs a CPU of its own. Needs root or `CAP_SYS_NICE`; a process that cannot get
+    /// it fails to start. Not with `wait = "spin"` (a spinning FIFO process starves its
+    /// core). Default 0.
     #[serde(default)]
     pub fifo_priority: u8,
+    /// With `fifo_priority`: priorities (1-98) of single processes of [`PIPELINE`] or the
+    /// recorder, in place of the derived ones (`priorities = { plant = 60 }`). A later
+    /// stage below an earlier one, or a stage above the boundary, is refused (a priority
+    /// inversion: the stage that must run next would wait for the one that fed it).
+    #[serde(default)]
+    pub priorities: BTreeMap<String, u8>,
     /// Lock every process's memory (`mlockall`), so no page fault stalls a cycle.
     /// Default false.
     #[serde(default)]
@@ -719,9 +744,11 @@ impl Default for TimingConfig {
         Self {
             wait: WaitMode::Event,
             hybrid_spin_us: d_hybrid_spin_us(),
+            hybrid_lead_us: d_hybrid_lead_us(),
             placement: Placement::default(),
             record: false,
             fifo_priority: 0,
+            priorities: BTreeMap::new(),
             lock_memory: false,
         }
     }
@@ -736,9 +763,113 @@ impl TimingConfig {
         Ok(PIPELINE.iter().position(|p| *p == process).map(|i| cpus[i]))
     }
 
+    /// The `SCHED_FIFO` priority of the process placed as `process` (0: the normal
+    /// scheduler): its entry of `priorities`, else the chain derived from
+    /// `fifo_priority` (see there). Processes outside the chain and the recorder run one
+    /// below its lowest stage.
+    pub fn priority_of(&self, process: &str) -> u8 {
+        if self.fifo_priority == 0 {
+            return 0;
+        }
+        if let Some(p) = self.priorities.get(process) {
+            return *p;
+        }
+        match RISING.iter().position(|p| *p == process) {
+            Some(i) => self.fifo_priority.saturating_add(i as u8).min(99),
+            None => RISING
+                .iter()
+                .map(|p| self.priority_of(p))
+                .min()
+                .unwrap_or(1)
+                .saturating_sub(1)
+                .max(1),
+        }
+    }
+
+    /// The highest priority of any process (0 without FIFO): the stall detector of
+    /// `float bench` runs above it.
+    pub fn highest_priority(&self) -> u8 {
+        PIPELINE
+            .iter()
+            .map(|p| self.priority_of(p))
+            .max()
+            .unwrap_or(0)
+    }
+
+    /// The priority problems: values out of range, unknown processes, inversions along
+    /// the chain (each named with both processes), and a `hybrid` wait that would poll
+    /// over a producer below it on the same CPU.
+    fn priority_problems(&self) -> Vec<String> {
+        let mut out = Vec::new();
+        if self.fifo_priority > 94 {
+            out.push(format!(
+                "timing.fifo_priority: must be within 0..94, the chain's five priorities \
+                 rising from it below 99 (float bench's stall detector runs above them) \
+                 (got {})",
+                self.fifo_priority
+            ));
+        }
+        for (name, p) in &self.priorities {
+            if !PIPELINE.contains(&name.as_str()) && name != "recorder" {
+                out.push(format!(
+                    "timing.priorities.{name}: not a process of the chain ({}) or the recorder",
+                    PIPELINE.join(", ")
+                ));
+            }
+            if !(1..=98).contains(p) {
+                out.push(format!(
+                    "timing.priorities.{name}: must be within 1..98 (got {p}; 99 is float \
+                     bench's stall detector's)"
+                ));
+            }
+        }
+        if !self.priorities.is_empty() && self.fifo_priority == 0 {
+            out.push(
+                "timing.priorities: given without timing.fifo_priority (SCHED_FIFO is off)".into(),
+            );
+        }
+        // Along the chain psd -> estimator -> supervisor -> actuator, then the boundary
+        // above every stage.
+        let stages = ["psd", "estimator", "supervisor", "actuator"];
+        for w in stages.windows(2) {
+            let (a, b) = (self.priority_of(w[0]), self.priority_of(w[1]));
+            if b < a {
+                out.push(format!(
+                    "timing.priorities: priority inversion, the {} ({b}) is below the {} \
+                     ({a}) that feeds it",
+                    w[1], w[0]
+                ));
+            }
+        }
+        let lowest = self.priority_of("psd");
+        if self.priority_of("recorder") > lowest {
+            out.push(format!(
+                "timing.priorities: the recorder ({}) is above the psd ({lowest}): it would \
+                 preempt the chain",
+                self.priority_of("recorder")
+            ));
+        }
+        let plant = self.priority_of("plant");
+        for s in stages {
+            if self.priority_of(s) > plant {
+                out.push(format!(
+                    "timing.priorities: priority inversion, the {s} ({}) is above the \
+                     boundary, the plant ({plant})",
+                    self.priority_of(s)
+                ));
+            }
+        }
+        out
+    }
+
     /// The spin time of `hybrid`.
     pub fn hybrid_spin(&self) -> std::time::Duration {
         std::time::Duration::from_secs_f64(self.hybrid_spin_us.max(0.0) * 1e-6)
+    }
+
+    /// The lead of a predictive `hybrid` wait.
+    pub fn hybrid_lead(&self) -> std::time::Duration {
+        std::time::Duration::from_secs_f64(self.hybrid_lead_us.max(0.0) * 1e-6)
     }
 }
 
@@ -1162,17 +1293,32 @@ impl RigConfig {
         }
         self.validate_process_list(&mut out);
         let t = &self.timing;
-        if !t.hybrid_spin_us.is_finite() || t.hybrid_spin_us < 0.0 || t.hybrid_spin_us > 1e6 {
-            out.push(format!(
-                "timing.hybrid_spin_us: must be within 0..1000000 (got {})",
-                t.hybrid_spin_us
-            ));
+        for (key, v) in [
+            ("hybrid_spin_us", t.hybrid_spin_us),
+            ("hybrid_lead_us", t.hybrid_lead_us),
+        ] {
+            if !v.is_finite() || !(0.0..=1e6).contains(&v) {
+                out.push(format!("timing.{key}: must be within 0..1000000 (got {v})"));
+            }
         }
-        if t.fifo_priority > 99 {
-            out.push(format!(
-                "timing.fifo_priority: must be within 0..99 (got {})",
-                t.fifo_priority
-            ));
+        out.extend(t.priority_problems());
+        if t.fifo_priority > 0 && t.wait == WaitMode::Hybrid {
+            // sched_yield hands the CPU only to a thread of the same priority: a stage
+            // polling for its input would keep its producer (below it) off a shared CPU.
+            let own_cpus = t
+                .placement
+                .resolve(&crate::rig::sys::allowed_cpus())
+                .ok()
+                .flatten()
+                .is_some_and(|c| (0..5).all(|i| (0..i).all(|j| c[i] != c[j])));
+            if !own_cpus {
+                out.push(
+                    "timing.wait: \"hybrid\" under SCHED_FIFO needs a CPU of its own for every \
+                     process (its polling yields only to its own priority, so a stage would \
+                     keep its producer off a shared CPU); use wait = \"event\""
+                        .into(),
+                );
+            }
         }
         if t.fifo_priority > 0 && t.wait == WaitMode::Spin {
             out.push(
@@ -1256,6 +1402,60 @@ mod tests {
         assert!(p.iter().any(|m| m.starts_with("timing.placement")), "{p:?}");
         assert!(toml::from_str::<RigConfig>("[timing]\nwait = \"poll\"").is_err());
         assert!(toml::from_str::<RigConfig>("[timing]\npinning = 1").is_err());
+    }
+
+    #[test]
+    fn fifo_priorities_rise_along_the_chain_and_an_inversion_is_refused() {
+        let t = |s: &str| toml::from_str::<RigConfig>(s).unwrap();
+        let on = t("[timing]\nfifo_priority = 10");
+        let got: Vec<u8> = PIPELINE.iter().map(|p| on.timing.priority_of(p)).collect();
+        // plant, psd, estimator, supervisor, actuator: the boundary highest.
+        assert_eq!(got, vec![14, 10, 11, 12, 13]);
+        assert_eq!(on.timing.priority_of("recorder"), 9);
+        assert_eq!(on.timing.highest_priority(), 14);
+        assert!(on.validate().is_empty(), "{:?}", on.validate());
+        assert_eq!(t("").timing.priority_of("plant"), 0);
+        let own = t("[timing]\nfifo_priority = 10\npriorities = { plant = 60, recorder = 2 }");
+        assert_eq!(own.timing.priority_of("plant"), 60);
+        assert_eq!(own.timing.priority_of("recorder"), 2);
+        assert!(own.validate().is_empty(), "{:?}", own.validate());
+        let p = t("[timing]\nfifo_priority = 10\npriorities = { estimator = 5 }").validate();
+        assert!(
+            p.iter()
+                .any(|m| m.contains("inversion, the estimator (5) is below the psd (10)")),
+            "{p:?}"
+        );
+        let p = t("[timing]\nfifo_priority = 10\npriorities = { actuator = 50 }").validate();
+        assert!(
+            p.iter()
+                .any(|m| m.contains("the actuator (50) is above the boundary, the plant (14)")),
+            "{p:?}"
+        );
+        let p = t("[timing]\nfifo_priority = 95").validate();
+        assert!(
+            p.iter().any(|m| m.starts_with("timing.fifo_priority")),
+            "{p:?}"
+        );
+        let p = t("[timing]\nfifo_priority = 10\npriorities = { recorder = 12 }").validate();
+        assert!(
+            p.iter()
+                .any(|m| m.contains("the recorder (12) is above the psd (10)")),
+            "{p:?}"
+        );
+        // The recorder one below the lowest stage, whichever that is.
+        let low = t("[timing]\nfifo_priority = 10\npriorities = { psd = 5 }");
+        assert_eq!(low.timing.priority_of("recorder"), 4);
+        let p = t("[timing]\nfifo_priority = 10\nwait = \"hybrid\"\nplacement = \"one-core\"")
+            .validate();
+        assert!(p.iter().any(|m| m.starts_with("timing.wait")), "{p:?}");
+        let p = t("[timing]\npriorities = { viewer = 3, plant = 0 }").validate();
+        for key in [
+            "priorities.viewer",
+            "priorities.plant",
+            "without timing.fifo",
+        ] {
+            assert!(p.iter().any(|m| m.contains(key)), "{key}: {p:?}");
+        }
     }
 
     #[test]

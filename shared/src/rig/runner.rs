@@ -19,7 +19,7 @@ use std::time::{Duration, Instant};
 
 use clap::{Args, Parser};
 
-use crate::rig::config::{RigConfig, WaitMode};
+use crate::rig::config::{Clock, RigConfig, WaitMode};
 use crate::rig::hardware::ActuationLatch;
 use crate::rig::sys;
 use crate::rig::transport::{IpcError, Payload, Pub, RigNode, Sub};
@@ -96,8 +96,9 @@ pub struct Process<X: Args = NoExtra> {
     /// The health it publishes; a body may set its counters (`rejected`, ...).
     pub health: Health,
     cycles_since_publish: u64,
-    /// Per-cycle timing records (with `[timing] record`), for the recorder.
-    timing: Option<Pub<TickRecord>>,
+    /// Per-cycle timing records (with `[timing] record`), for the recorder, with the
+    /// thread's scheduler statistics at the previous record.
+    timing: Option<(Pub<TickRecord>, Option<sys::SchedStat>, CpuTimes)>,
     last_tick: Option<u64>,
 }
 
@@ -114,6 +115,8 @@ pub struct Cycle {
     pub tick: Option<u64>,
     /// When the tick was due (the boundary in realtime), else 0.
     pub due_ns: u64,
+    /// The plant's parts of the tick ([`TickRecord::parts_ns`]); others 0.
+    pub parts_ns: [u64; 3],
 }
 
 impl Cycle {
@@ -122,6 +125,27 @@ impl Cycle {
         Self {
             sent_ns,
             ..Self::default()
+        }
+    }
+}
+
+/// The thread's CPU time (its CPU clock) and run-queue time (the scheduler's statistics)
+/// at a cycle's end: the differences are the cycle's.
+#[derive(Debug, Clone, Copy, Default)]
+struct CpuTimes {
+    cpu_ns: u64,
+    runq_ns: u64,
+}
+
+impl CpuTimes {
+    /// Now; the run-queue time of `before` when the statistics cannot be read (the
+    /// cycle's then reads 0, not the thread's whole life).
+    fn now(stat: Option<&sys::SchedStat>, before: CpuTimes) -> Self {
+        CpuTimes {
+            cpu_ns: sys::thread_cpu_ns(),
+            runq_ns: stat
+                .and_then(|s| s.read())
+                .map_or(before.runq_ns, |t| t.runq_ns),
         }
     }
 }
@@ -152,13 +176,23 @@ impl<X: Args> Process<X> {
         if timing.lock_memory {
             sys::lock_memory()?;
         }
-        if timing.fifo_priority > 0 {
-            sys::set_fifo(timing.fifo_priority)?;
+        let priority = timing.priority_of(placed_as);
+        if priority > 0 {
+            sys::set_fifo(priority)?;
         }
-        let node = RigNode::new(&rig.ipc, name)?.with_wait(timing.wait, timing.hybrid_spin());
+        // In realtime every input comes once per period: a hybrid wait can predict it.
+        let period = (rig.clock == Clock::Realtime).then(|| Duration::from_nanos(rig.period_ns()));
+        let node = RigNode::new(&rig.ipc, name)?
+            .with_wait(timing.wait, timing.hybrid_spin())
+            .with_prediction(period, timing.hybrid_lead());
         let health_pub = node.publisher(&topics::health(name))?;
         let timing = match timing.record {
-            true => Some(node.publisher(&topics::timing(name))?),
+            true => {
+                // Without schedstat (a kernel without it) the CPU times are 0.
+                let stat = sys::SchedStat::open().ok();
+                let at = CpuTimes::now(stat.as_ref(), CpuTimes::default());
+                Some((node.publisher(&topics::timing(name))?, stat, at))
+            }
             false => None,
         };
         Ok(Self {
@@ -220,7 +254,8 @@ impl<X: Args> Process<X> {
         if h.state < u8::from(HealthState::Running) {
             h.state = HealthState::Running.into();
         }
-        if let Some(t) = &self.timing {
+        if let Some((t, stat, at)) = &mut self.timing {
+            let now = CpuTimes::now(stat.as_ref(), *at);
             t.send(TickRecord {
                 tick: c.tick.unwrap_or(stamp.tick),
                 due_ns: c.due_ns,
@@ -228,7 +263,11 @@ impl<X: Args> Process<X> {
                 recv_ns: c.recv_ns.unwrap_or(start_ns),
                 sent_ns: c.sent_ns,
                 compute_ns: c.compute_ns.unwrap_or(c.sent_ns.saturating_sub(start_ns)),
+                cpu_ns: now.cpu_ns.saturating_sub(at.cpu_ns),
+                runq_ns: now.runq_ns.saturating_sub(at.runq_ns),
+                parts_ns: c.parts_ns,
             })?;
+            *at = now;
         }
         self.cycles_since_publish += 1;
         if self.cycles_since_publish >= HEALTH_EVERY {

@@ -1,6 +1,7 @@
 //! The operating system calls of the rig, through `libc`: the monotonic clock, the
 //! termination flag set by SIGINT and SIGTERM, dying with the parent, CPU affinity,
-//! `SCHED_FIFO` and locked memory, and signals to other processes.
+//! `SCHED_FIFO` and locked memory, a thread's scheduler statistics, and signals to other
+//! processes.
 //!
 //! Linux only (`prctl`, `sched_setaffinity`): the rig runs on Linux hosts.
 
@@ -173,6 +174,41 @@ pub fn child_dies_with_parent() -> std::io::Result<()> {
     Ok(())
 }
 
+/// The scheduler's statistics of one thread (`/proc/thread-self/schedstat`), kept open so
+/// that each reading is one `pread`.
+pub struct SchedStat(std::fs::File);
+
+/// One reading of [`SchedStat`]: totals since the thread started.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct SchedTimes {
+    /// Time spent running on a CPU (ns), as of the thread's last switch or timer tick:
+    /// for the calling thread it lags (take [`thread_cpu_ns`] for an exact figure).
+    pub cpu_ns: u64,
+    /// Time spent runnable on a run queue, waiting for a CPU (ns); brought up to date
+    /// each time the thread gets a CPU, so exact for the calling thread.
+    pub runq_ns: u64,
+}
+
+impl SchedStat {
+    /// Opens the statistics of the calling thread.
+    pub fn open() -> std::io::Result<Self> {
+        std::fs::File::open("/proc/thread-self/schedstat").map(Self)
+    }
+
+    /// Reads the totals now (None if the file cannot be read or parsed).
+    pub fn read(&self) -> Option<SchedTimes> {
+        use std::os::unix::fs::FileExt;
+        let mut b = [0u8; 96];
+        let n = self.0.read_at(&mut b, 0).ok()?;
+        let text = std::str::from_utf8(&b[..n]).ok()?;
+        let mut f = text.split_ascii_whitespace().map(|x| x.parse::<u64>());
+        Some(SchedTimes {
+            cpu_ns: f.next()?.ok()?,
+            runq_ns: f.next()?.ok()?,
+        })
+    }
+}
+
 /// The CPUs this thread may run on, ascending (all of 0..N if the kernel does not say).
 pub fn allowed_cpus() -> Vec<usize> {
     // SAFETY: a zeroed cpu_set_t is an empty set; the kernel writes at most its size.
@@ -280,6 +316,25 @@ pub fn cpu_list_text(cpus: &[usize]) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn schedstat_counts_this_threads_cpu_time() {
+        let s = SchedStat::open().unwrap();
+        let a = s.read().unwrap();
+        // Spin until the thread's CPU clock says 5 ms more (10 s at most): schedstat
+        // must have counted them too.
+        let c0 = thread_cpu_ns();
+        let t = std::time::Instant::now();
+        let mut x = 0u64;
+        while thread_cpu_ns() < c0 + 5_000_000 && t.elapsed().as_secs() < 10 {
+            x = std::hint::black_box(x.wrapping_add(1));
+        }
+        // A switch brings the running thread's CPU total up to date.
+        std::thread::sleep(std::time::Duration::from_millis(1));
+        let b = s.read().unwrap();
+        assert!(b.cpu_ns >= a.cpu_ns + 4_000_000, "{a:?} -> {b:?}");
+        assert!(b.runq_ns >= a.runq_ns);
+    }
 
     #[test]
     fn this_thread_can_be_pinned_to_a_cpu_it_may_use() {

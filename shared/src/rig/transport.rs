@@ -9,9 +9,15 @@
 //! also refuses a mismatch by the payload's versioned type name).
 //!
 //! How a [`Sub`] waits is the node's [`WaitMode`] (the rig's `[timing] wait`): `event`
-//! blocks on the notification, `spin` busy-polls, `hybrid` spins a short while and then
-//! blocks. Publishers notify in every mode (a blocking subscriber may listen).
+//! blocks on the notification, `spin` busy-polls, `hybrid` predicts: with a known period
+//! (a realtime rig) it learns when its input arrives within the period, blocks until
+//! `lead` before that (an earlier sample wakes it), polls with `sched_yield` (so a
+//! producer on the same CPU and of the same scheduling class runs) until `spin` after it,
+//! then blocks; until it has learned, or without a period, it polls so for `spin`, then
+//! blocks. Publishers notify in every mode (a blocking subscriber may
+//! listen).
 
+use std::cell::Cell;
 use std::time::{Duration, Instant};
 
 use iceoryx2::node::NodeState;
@@ -60,6 +66,8 @@ pub struct RigNode {
     node: Node<ipc::Service>,
     wait: WaitMode,
     spin: Duration,
+    /// The period of the inputs and the lead of a predictive `hybrid` wait.
+    predict: Option<(Duration, Duration)>,
 }
 
 /// How many samples a subscriber of `service` buffers, and the history a late subscriber
@@ -100,6 +108,7 @@ impl RigNode {
             node,
             wait: WaitMode::Event,
             spin: Duration::ZERO,
+            predict: None,
         })
     }
 
@@ -107,6 +116,14 @@ impl RigNode {
     pub fn with_wait(mut self, mode: WaitMode, spin: Duration) -> Self {
         self.wait = mode;
         self.spin = spin;
+        self
+    }
+
+    /// Ports created from now on, with `hybrid`, predict their inputs' arrival: samples
+    /// come once per `period` (None: no fixed period, as in lockstep), and the wait
+    /// wakes `lead` before the expected arrival.
+    pub fn with_prediction(mut self, period: Option<Duration>, lead: Duration) -> Self {
+        self.predict = period.filter(|p| !p.is_zero()).map(|p| (p, lead));
         self
     }
 
@@ -191,6 +208,13 @@ impl RigNode {
             listener: None,
             wait: self.wait,
             spin: self.spin,
+            predict: self.predict.map(|(period, lead)| Predictor {
+                period_ns: period.as_nanos() as u64,
+                lead,
+                phase_ns: Cell::new(0),
+                learned: Cell::new(0),
+                taken_ns: Cell::new(0),
+            }),
             service: service.to_string(),
         })
     }
@@ -234,7 +258,61 @@ pub struct Sub<T: Payload> {
     listener: Option<Listener<ipc::Service>>,
     wait: WaitMode,
     spin: Duration,
+    predict: Option<Predictor>,
     service: String,
+}
+
+/// Arrivals seen before a `hybrid` wait trusts its prediction.
+const LEARN_ARRIVALS: u32 = 8;
+
+/// When a periodic input arrives within its period: the earliest recent arrival phase
+/// (an earlier arrival moves it there at once, a later one an eighth of the way), on the
+/// monotonic clock.
+struct Predictor {
+    period_ns: u64,
+    lead: Duration,
+    phase_ns: Cell<u64>,
+    learned: Cell<u32>,
+    /// When the last sample was returned to the caller (monotonic ns; 0: never).
+    taken_ns: Cell<u64>,
+}
+
+impl Predictor {
+    /// Takes an arrival seen at `t_ns`.
+    fn observe(&self, t_ns: u64) {
+        let p = self.period_ns;
+        let ph = t_ns % p;
+        if self.learned.get() == 0 {
+            self.phase_ns.set(ph);
+        } else {
+            // The phase difference wrapped into [-p/2, p/2).
+            let d = ((ph + p + p / 2 - self.phase_ns.get()) % p) as i64 - (p / 2) as i64;
+            let step = if d < 0 { d } else { d / 8 };
+            self.phase_ns
+                .set((self.phase_ns.get() as i64 + step).rem_euclid(p as i64) as u64);
+        }
+        self.learned
+            .set(self.learned.get().saturating_add(1).min(LEARN_ARRIVALS));
+    }
+
+    /// Takes a sample returned at `t_ns`.
+    fn taken(&self, t_ns: u64) {
+        self.taken_ns.set(t_ns);
+    }
+
+    /// The expected arrival (monotonic ns) for a wait starting at `now_ns`: the last
+    /// expected instant if it is less than `spin` ago and its sample was not taken yet
+    /// (it is late, not missed), else the next; None until enough arrivals were seen.
+    fn expected(&self, now_ns: u64, spin: Duration) -> Option<u64> {
+        if self.learned.get() < LEARN_ARRIVALS {
+            return None;
+        }
+        let p = self.period_ns;
+        let last = now_ns - (now_ns + p - self.phase_ns.get()) % p;
+        let late = now_ns - last <= spin.as_nanos() as u64
+            && self.taken_ns.get().saturating_add(p / 2) < last;
+        Some(if late { last } else { last + p })
+    }
 }
 
 impl<T: Payload> Sub<T> {
@@ -294,17 +372,67 @@ impl<T: Payload> Sub<T> {
         match self.wait {
             WaitMode::Event => self.block(deadline),
             WaitMode::Spin => self.spin_until(deadline),
-            WaitMode::Hybrid => {
-                if self.spin_until(deadline.min(Instant::now() + self.spin))? {
-                    // Take the notification of this sample too, so the next blocking wait
-                    // does not wake on it.
-                    if let Some(l) = &self.listener {
-                        let _ = l.try_wait(|_| {});
-                    }
+            WaitMode::Hybrid => self.hybrid(deadline),
+        }
+    }
+
+    /// The `hybrid` wait: sleep until `lead` before the expected arrival (once learned),
+    /// poll with yields until `spin` after it (or for `spin`), then block.
+    fn hybrid(&self, deadline: Instant) -> Result<bool, IpcError> {
+        if self.has_samples()? {
+            // Already there: when it came is unknown, that it was taken is not.
+            self.take_notification();
+            if let Some(p) = &self.predict {
+                p.taken(crate::rig::sys::now_ns());
+            }
+            return Ok(true);
+        }
+        let start = Instant::now();
+        let now_ns = crate::rig::sys::now_ns();
+        let expected = self
+            .predict
+            .as_ref()
+            .and_then(|p| p.expected(now_ns, self.spin).map(|e| (p, e)));
+        let spin_end = match expected {
+            Some((p, e)) => {
+                let until = Duration::from_nanos(e.saturating_sub(now_ns));
+                let wake = until.saturating_sub(p.lead);
+                // Blocked, not asleep, until `lead` before the expected arrival: a sample
+                // that comes earlier ends the wait at once (and moves the prediction).
+                if !wake.is_zero() && self.block(deadline.min(start + wake))? {
+                    self.arrived();
                     return Ok(true);
                 }
-                self.block(deadline)
+                start + until + self.spin
             }
+            None => start + self.spin,
+        };
+        if self.yield_until(deadline.min(spin_end))? {
+            self.take_notification();
+            self.arrived();
+            return Ok(true);
+        }
+        let got = self.block(deadline)?;
+        if got {
+            self.arrived();
+        }
+        Ok(got)
+    }
+
+    /// Tells the predictor that a sample was just seen to arrive, and taken.
+    fn arrived(&self) {
+        if let Some(p) = &self.predict {
+            let now = crate::rig::sys::now_ns();
+            p.observe(now);
+            p.taken(now);
+        }
+    }
+
+    /// Takes the notification of a sample found without blocking, so the next blocking
+    /// wait does not wake on it.
+    fn take_notification(&self) {
+        if let Some(l) = &self.listener {
+            let _ = l.try_wait(|_| {});
         }
     }
 
@@ -318,6 +446,20 @@ impl<T: Payload> Sub<T> {
                 return Ok(false);
             }
             std::hint::spin_loop();
+        }
+    }
+
+    /// Polls like [`Sub::spin_until`], giving the CPU to any other runnable thread of its
+    /// priority between polls (`sched_yield`): a producer on the same CPU is not starved.
+    fn yield_until(&self, deadline: Instant) -> Result<bool, IpcError> {
+        loop {
+            if self.has_samples()? {
+                return Ok(true);
+            }
+            if termination_requested() || Instant::now() >= deadline {
+                return Ok(false);
+            }
+            std::thread::yield_now();
         }
     }
 
@@ -344,6 +486,13 @@ impl<T: Payload> Sub<T> {
         // leaves its notification to take (else the next wait would wake on it). Skipping
         // that `try_wait` after a wake saves its system calls (a non-blocking `recvfrom`
         // that fails with EAGAIN, and the socket's mode set back and forth).
+        //
+        // Not `ppoll` on the listener's socket and then `try_wait` (four calls where
+        // `timed_wait` makes seven): iceoryx2 0.10 sends no datagram while its
+        // notification state is "notified", and a `try_wait` that empties the socket
+        // just after a notifier set that state leaves it so with nothing to read, so a
+        // `ppoll` would sleep through every later sample until its timeout;
+        // `timed_wait` looks at that state first.
         let mut woke = false;
         loop {
             if self.has_samples()? {
@@ -421,5 +570,59 @@ pub fn remove_domain_management(domain: &Domain) {
                 let _ = std::fs::remove_file(e.path());
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn predictor(period_ns: u64) -> Predictor {
+        Predictor {
+            period_ns,
+            lead: Duration::from_micros(150),
+            phase_ns: Cell::new(0),
+            learned: Cell::new(0),
+            taken_ns: Cell::new(0),
+        }
+    }
+
+    #[test]
+    fn the_prediction_follows_the_earliest_arrivals_and_waits_for_a_late_one() {
+        let p = predictor(10_000_000);
+        let spin = Duration::from_micros(50);
+        let t0 = 1_000_000_000_000u64; // a multiple of the period: phase 0 at t0
+                                       // Arrivals 300 us into each period; nothing is trusted before eight.
+        for k in 0..LEARN_ARRIVALS as u64 {
+            assert_eq!(p.expected(t0 + k * 10_000_000 + 400_000, spin), None);
+            p.observe(t0 + k * 10_000_000 + 300_000);
+            p.taken(t0 + k * 10_000_000 + 300_000);
+        }
+        let k = LEARN_ARRIVALS as u64;
+        // A wait starting just after the last sample expects the next period's, also
+        // within `spin` of the taken one (a fast stage).
+        for after in [100_000, 20_000] {
+            assert_eq!(
+                p.expected(t0 + (k - 1) * 10_000_000 + 300_000 + after, spin),
+                Some(t0 + k * 10_000_000 + 300_000)
+            );
+        }
+        // A wait starting 20 us after the expected instant, its sample not taken: it is
+        // late, not missed.
+        assert_eq!(
+            p.expected(t0 + k * 10_000_000 + 320_000, spin),
+            Some(t0 + k * 10_000_000 + 300_000)
+        );
+        // An earlier arrival moves the phase there at once; a later one an eighth.
+        p.observe(t0 + k * 10_000_000 + 100_000);
+        assert_eq!(p.phase_ns.get(), 100_000);
+        p.observe(t0 + (k + 1) * 10_000_000 + 900_000);
+        assert_eq!(p.phase_ns.get(), 200_000);
+        // Across the period's wrap: 50 us before phase 0 is earlier, not 9.95 ms later.
+        let q = predictor(10_000_000);
+        q.observe(t0 + 10_000);
+        q.observe(t0 + 10_000_000 - 50_000);
+        assert_eq!(q.phase_ns.get(), 10_000_000 - 50_000);
+        assert_eq!(q.expected(t0, spin), None, "two arrivals are not enough");
     }
 }

@@ -421,7 +421,7 @@ mod tests {
         );
         assert_eq!(size_of::<PlantEventMsg>(), 24 + 8 + 4 + 12 + 4 * 8);
         assert_eq!(size_of::<StepLog>(), 24 + 8 + 72 + 8 + 96);
-        assert_eq!(size_of::<TickRecord>(), 48);
+        assert_eq!(size_of::<TickRecord>(), 88);
         assert_eq!(size_of::<RecorderProgress>(), 24 + 32);
         assert_eq!(
             size_of::<Membership>(),

@@ -225,8 +225,10 @@ impl Default for StepLog {
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
-#[type_name("float::TickRecord::v1")]
+#[type_name("float::TickRecord::v2")]
 #[repr(C)]
+// A first-version record (in an older `run.mcap`) reads with the new fields 0.
+#[serde(default)]
 pub struct TickRecord {
     /// The hardware tick the cycle is for.
     pub tick: u64,
@@ -243,8 +245,17 @@ pub struct TickRecord {
     /// The cycle's work: from taking the input to stamping the output (publishing not
     /// included: a woken subscriber may preempt the publisher). The plant: its whole
     /// busy time in the tick (frames, publishing, physics), the wait for the actuation
-    /// excluded.
+    /// excluded. Wall time: it counts the time others preempted the process.
     pub compute_ns: u64,
+    /// CPU time the process's thread ran since its previous record (its CPU clock): its
+    /// own cost of the cycle, the waits' system calls included.
+    pub cpu_ns: u64,
+    /// Time it was runnable but not running since its previous record (woken and waiting
+    /// for the CPU, or preempted; the scheduler's `/proc/thread-self/schedstat`).
+    pub runq_ns: u64,
+    /// The plant's parts of the tick, wall time: making the frames, sending them, and
+    /// the physics step with its records. Others: 0.
+    pub parts_ns: [u64; 3],
 }
 
 /// The recorder's progress on [`services::RECORDER`] (history 1): in lockstep the plant

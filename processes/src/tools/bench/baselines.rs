@@ -7,7 +7,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use anyhow::{bail, Context, Result};
-use float_shared::rig::{sys, transport};
+use float_shared::rig::{sys, transport, PIPELINE};
 
 use super::stalls::{segment, Segment};
 use super::stats::Series;
@@ -137,6 +137,95 @@ fn wait_exit(p: &mut Peer, limit: Duration, what: &str, log: &Path) -> Result<()
     }
 }
 
+/// The command line of a peer: `role` over `transport`, recording to `out`, `count`
+/// samples at the rig's rate and wait, on `cpu` at SCHED_FIFO `fifo` (0: off).
+struct PeerArgs<'a> {
+    role: &'a str,
+    transport: &'a str,
+    out: &'a Path,
+    socket: &'a Path,
+    count: u64,
+    cpu: Option<usize>,
+    fifo: u8,
+    stage: u8,
+}
+
+impl PeerArgs<'_> {
+    fn to_args(&self, pr: &Prepared) -> Vec<String> {
+        let cpu = self.cpu.map_or("none".to_string(), |c| c.to_string());
+        [
+            "--role",
+            self.role,
+            "--transport",
+            self.transport,
+            "--out",
+            &self.out.display().to_string(),
+            "--domain",
+            &pr.rig.domain,
+            "--socket",
+            &self.socket.display().to_string(),
+            "--rate",
+            &pr.rate.to_string(),
+            "--count",
+            &self.count.to_string(),
+            "--wait",
+            pr.wait.name(),
+            "--spin-us",
+            &pr.spin_us.to_string(),
+            "--lead-us",
+            &pr.rig.timing.hybrid_lead_us.to_string(),
+            "--cpu",
+            &cpu,
+            "--fifo",
+            &self.fifo.to_string(),
+            "--stage",
+            &self.stage.to_string(),
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .chain(
+            pr.rig
+                .iceoryx2
+                .iter()
+                .flat_map(|f| ["--iceoryx2".to_string(), f.display().to_string()]),
+        )
+        .collect()
+    }
+}
+
+/// Waits until `ready` exists (the peer's ports are open), or fails if the peer exited
+/// or 20 s passed.
+fn wait_ready(p: &mut Peer, ready: &Path, what: &str, log: &Path) -> Result<()> {
+    let t = Instant::now();
+    while !ready.exists() {
+        if let Some(st) = p.0.try_wait()? {
+            bail!("{what} exited early ({st}; see {})", log.display());
+        }
+        if t.elapsed() > Duration::from_secs(20) || sys::termination_requested() {
+            bail!("{what} not ready (see {})", log.display());
+        }
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let _ = std::fs::remove_file(ready);
+    Ok(())
+}
+
+/// The `seq,sent_ns,recv_ns` record of a peer as a series of `recv - sent`, the warm-up
+/// left out.
+fn read_record(name: String, out: &Path) -> Result<Series> {
+    let text = std::fs::read_to_string(out).with_context(|| out.display().to_string())?;
+    let mut v = Vec::new();
+    for l in text.lines().skip(1) {
+        let f: Vec<u64> = l.split(',').filter_map(|x| x.parse().ok()).collect();
+        if f.len() == 3 && f[0] >= WARMUP_SAMPLES {
+            if let Some(x) = f[2].checked_sub(f[1]) {
+                v.push(x);
+            }
+        }
+    }
+    Ok(Series::new(name, v))
+}
+
 /// One baseline: a bare one-way hop of `transport` on the CPUs of `kind`.
 fn baseline(
     pr: &Prepared,
@@ -152,60 +241,26 @@ fn baseline(
     let socket = std::env::temp_dir().join(format!("float-bench-{}.sock", std::process::id()));
     let count = ((seconds * pr.rate).round() as u64).max(WARMUP_SAMPLES + 10);
     let (cs, cr) = kind.cpus();
-    let cpu = |c: Option<usize>| c.map_or("none".to_string(), |c| c.to_string());
-    let common = |role: &str, c: Option<usize>| -> Vec<String> {
-        [
-            "--role",
+    // The peers stand for the plant (sending its tick) and the psd (taking it).
+    let t = &pr.rig.timing;
+    let args = |role: &'static str, cpu: Option<usize>| {
+        PeerArgs {
             role,
-            "--transport",
             transport,
-            "--out",
-            &out.display().to_string(),
-            "--domain",
-            &pr.rig.domain,
-            "--socket",
-            &socket.display().to_string(),
-            "--rate",
-            &pr.rate.to_string(),
-            "--count",
-            &count.to_string(),
-            "--wait",
-            pr.wait.name(),
-            "--spin-us",
-            &pr.spin_us.to_string(),
-            "--cpu",
-            &cpu(c),
-            "--fifo",
-            &pr.rig.timing.fifo_priority.to_string(),
-        ]
-        .iter()
-        .map(|s| s.to_string())
-        .chain(
-            pr.rig
-                .iceoryx2
-                .iter()
-                .flat_map(|f| ["--iceoryx2".to_string(), f.display().to_string()]),
-        )
-        .collect()
+            out: &out,
+            socket: &socket,
+            count,
+            cpu,
+            fifo: t.priority_of(if role == "send" { "plant" } else { "psd" }),
+            stage: 0,
+        }
+        .to_args(pr)
     };
     let rlog = dir.join(format!("{name}_recv.log"));
     let slog = dir.join(format!("{name}_send.log"));
-    let mut recv = peer(&common("recv", cr), &rlog)?;
-    let t = Instant::now();
-    while !ready.exists() {
-        if let Some(st) = recv.0.try_wait()? {
-            bail!(
-                "baseline receiver exited early ({st}; see {})",
-                rlog.display()
-            );
-        }
-        if t.elapsed() > Duration::from_secs(20) || sys::termination_requested() {
-            bail!("baseline receiver not ready (see {})", rlog.display());
-        }
-        std::thread::sleep(Duration::from_millis(5));
-    }
-    let _ = std::fs::remove_file(&ready);
-    let mut send = peer(&common("send", cs), &slog)?;
+    let mut recv = peer(&args("recv", cr), &rlog)?;
+    wait_ready(&mut recv, &ready, "baseline receiver", &rlog)?;
+    let mut send = peer(&args("send", cs), &slog)?;
     let limit = Duration::from_secs_f64(count as f64 / pr.rate + 30.0);
     let r = wait_exit(&mut send, limit, "baseline sender", &slog).and_then(|_| {
         wait_exit(
@@ -222,17 +277,77 @@ fn baseline(
     }
     let _ = std::fs::remove_file(&socket);
     r?;
-    let text = std::fs::read_to_string(&out).with_context(|| out.display().to_string())?;
-    let mut v = Vec::new();
-    for l in text.lines().skip(1) {
-        let f: Vec<u64> = l.split(',').filter_map(|x| x.parse().ok()).collect();
-        if f.len() == 3 && f[0] >= WARMUP_SAMPLES {
-            if let Some(x) = f[2].checked_sub(f[1]) {
-                v.push(x);
-            }
+    read_record(name, &out)
+}
+
+/// The bare five-stage chain: `bench_peer --role chain` for each stage of the pipeline,
+/// on its CPU and at its priority, the rig's payloads, its wait, no work; the end to end
+/// of each tick as stage 0 (the plant's place) saw it come back.
+pub(super) fn run_chain(
+    pr: &Prepared,
+    dir: &Path,
+    seconds: f64,
+    segs: &mut Vec<Segment>,
+) -> Result<Series> {
+    say!("  bare five-stage chain ...");
+    segment("chain", segs, || {
+        let out = dir.join("chain.csv");
+        let socket = dir.join("unused.sock");
+        let count = ((seconds * pr.rate).round() as u64).max(WARMUP_SAMPLES + 10);
+        let t = &pr.rig.timing;
+        let mut peers = Vec::new();
+        let r = start_and_finish(pr, dir, &out, &socket, count, t, &mut peers);
+        drop(peers);
+        // Whatever happened: a killed peer's iceoryx2 resources are cleaned.
+        let _ = transport::clean_dead_nodes(&pr.rig.ipc);
+        r?;
+        read_record("chain".into(), &out)
+    })
+}
+
+/// Starts the chain's stages into `peers` (the last first: each stage's subscriber is
+/// there before its feeder) and waits for them to end (stage 0 ends the run; the others
+/// pass its end marker on and exit).
+fn start_and_finish(
+    pr: &Prepared,
+    dir: &Path,
+    out: &Path,
+    socket: &Path,
+    count: u64,
+    t: &float_shared::rig::TimingConfig,
+    peers: &mut Vec<(Peer, PathBuf)>,
+) -> Result<()> {
+    for stage in (0..5u8).rev() {
+        let i = stage as usize;
+        let log = dir.join(format!("chain_{}.log", PIPELINE[i]));
+        let args = PeerArgs {
+            role: "chain",
+            transport: "iox",
+            out,
+            socket,
+            count,
+            cpu: pr.cpus.map(|c| c[i]),
+            fifo: t.priority_of(PIPELINE[i]),
+            stage,
         }
+        .to_args(pr);
+        let ready = dir.join(format!("chain.csv.ready{stage}"));
+        let _ = std::fs::remove_file(&ready);
+        let p = peer(&args, &log)?;
+        peers.push((p, log));
+        let (p, log) = peers.last_mut().expect("just pushed");
+        wait_ready(p, &ready, &format!("chain stage {stage}"), log)?;
     }
-    Ok(Series::new(name, v))
+    let limit = Duration::from_secs_f64(count as f64 / pr.rate + 30.0);
+    for (k, (p, log)) in peers.iter_mut().rev().enumerate() {
+        let lim = if k == 0 {
+            limit
+        } else {
+            Duration::from_secs(25)
+        };
+        wait_exit(p, lim, &format!("chain stage {k}"), log)?;
+    }
+    Ok(())
 }
 
 /// Phase 2: both baselines (iceoryx2, then the Unix socket) for each kind of hop, each a

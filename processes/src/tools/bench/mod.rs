@@ -11,7 +11,10 @@
 //!    plant), each hop (`sent_ns` of a stage -> `sent_ns` of the next, the next stage's
 //!    work included) and its transport part (-> the next stage took the sample), each
 //!    process's compute time and period lateness, and the cycles missed or late.
-//! 2. **Baselines**: a bare one-way hop (`bench_peer`) over the rig's own iceoryx2
+//! 2. **Baselines**: the bare five-stage chain (`bench_peer --role chain`, a process per
+//!    stage on the rig's CPUs at its priorities, the rig's payload on each hop, its wait,
+//!    no work: what five processes in a chain can do on this host, the end to end's
+//!    reference), then a bare one-way hop (`bench_peer`) over the rig's own iceoryx2
 //!    `Pub`/`Sub` and over a Unix datagram socket, paced at the rig's rate, with the same
 //!    wait strategy, on the CPUs of the rig's hops (one pair per kind of hop in the
 //!    placement: same CPU, across CPUs, or unpinned).
@@ -59,7 +62,7 @@ use float_shared::rig::RigConfig;
 use float_shared::rig::WaitMode;
 
 use crate::tools::up::{self, Outcome, UpOptions};
-use baselines::{hop_kinds, run_baselines, HopKind};
+use baselines::{hop_kinds, run_baselines, run_chain, HopKind};
 use procio::{IoProbe, PerTick};
 use stalls::{segment, stalls, DetectorLog, Detectors, Segment};
 use stats::{read_ticks, rig_figures, RigFigures, Series, Tick};
@@ -117,6 +120,8 @@ struct Phases {
     ticks: Vec<Tick>,
     /// Per kind of hop: the iceoryx2 and the Unix socket baselines.
     bases: Vec<(HopKind, Series, Series)>,
+    /// The bare five-stage chain's end to end.
+    chain: Series,
     /// How the lockstep run ended and its summary, unless skipped.
     lockstep: Option<(Outcome, toml::Table)>,
     /// Per process of the rig run: what it asked of the kernel per tick.
@@ -129,6 +134,8 @@ struct Results {
     rf: RigFigures,
     /// Per kind of hop: the iceoryx2 and the Unix socket baselines.
     bases: Vec<(HopKind, Series, Series)>,
+    /// The bare five-stage chain's end to end.
+    chain: Series,
     /// The kind of each hop of the ring.
     kind_of: [HopKind; 5],
     /// How the rig run ended.
@@ -160,7 +167,7 @@ pub fn run(pr: &Prepared) -> Result<PathBuf> {
     // The detector watches every phase and is stopped whether they succeed or not.
     let detectors = Detectors::start(
         &pr.allowed,
-        pr.rig.timing.fifo_priority.saturating_add(1).min(99),
+        pr.rig.timing.highest_priority().saturating_add(1).min(99),
     );
     let mut segs = Vec::new();
     let phases = run_phases(pr, &dir, &rt_rig, &lk_rig, &kinds, base_s, &mut segs);
@@ -181,12 +188,14 @@ fn run_phases(
     segs: &mut Vec<Segment>,
 ) -> Result<Phases> {
     let (outcome, ticks, io) = run_rig(pr, dir, rt_rig, segs)?;
+    let chain = run_chain(pr, dir, base_s, segs)?;
     let bases = run_baselines(pr, dir, kinds, base_s, segs)?;
     let lockstep = run_lockstep(pr, dir, lk_rig, segs)?;
     Ok(Phases {
         outcome,
         ticks,
         bases,
+        chain,
         lockstep,
         io,
     })
@@ -288,6 +297,7 @@ fn judge(
     Results {
         rf,
         bases: phases.bases,
+        chain: phases.chain,
         kind_of,
         outcome: phases.outcome,
         lockstep: phases.lockstep,

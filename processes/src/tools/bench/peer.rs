@@ -3,10 +3,18 @@
 //! with a wait strategy of the rig and records when each arrived.
 //!
 //! ```text
-//! bench_peer --role send|recv --transport iox|uds --out FILE [--domain D] [--socket PATH]
-//!            [--rate HZ] [--count N] [--wait event|spin|hybrid] [--spin-us US] [--cpu N]
-//!            [--fifo PRIO]
+//! bench_peer --role send|recv|chain --transport iox|uds --out FILE [--domain D]
+//!            [--socket PATH] [--rate HZ] [--count N] [--wait event|spin|hybrid]
+//!            [--spin-us US] [--cpu N] [--fifo PRIO] [--stage 0..4]
 //! ```
+//!
+//! `chain` is one stage of the bare five-stage chain (iceoryx2 only): stage 0 stands for
+//! the plant (publishes a tick per period and takes it back from stage 4, writing
+//! `FILE`, CSV `seq,sent_ns,recv_ns`), stages 1-4 for the psd, the estimator, the
+//! supervisor and the actuator (each takes its input and publishes its output at once,
+//! no work). Each hop carries the rig's payload of that hop (`PsdFrame`, `Bulbs`,
+//! `Estimate`, `SupervisorCommand`, `ValveCommand`); each stage writes `FILE.ready<N>`
+//! once its ports are open.
 //!
 //! `iox` goes through the rig's own [`float_shared::rig::transport`] `Pub`/`Sub` (service
 //! `float/bench/hop`, payload [`Estimate`], 440 bytes: the largest on the control path), so
@@ -24,9 +32,12 @@ use std::time::{Duration, Instant};
 use float_shared::rig::domain::{rig_defaults, Domain};
 use float_shared::rig::read_iceoryx2_file;
 use float_shared::rig::sys;
+use float_shared::rig::transport::Payload;
 use float_shared::rig::transport::RigNode;
 use float_shared::rig::WaitMode;
-use float_shared::wire::{Estimate, Topic};
+use float_shared::wire::{
+    Bulbs, Estimate, PsdFrame, Stamp, Stamped, SupervisorCommand, Topic, ValveCommand,
+};
 
 /// The service of the iceoryx2 hop.
 const SERVICE: Topic<Estimate> = Topic::new("float/bench/hop");
@@ -42,9 +53,12 @@ const END: u64 = u64::MAX;
     about = "One side of a bare hop for float bench's baselines"
 )]
 pub struct Args {
-    /// `send` or `recv`.
-    #[arg(long, value_parser = ["send", "recv"])]
+    /// `send`, `recv` or `chain`.
+    #[arg(long, value_parser = ["send", "recv", "chain"])]
     role: String,
+    /// With `chain`: the stage (0: the plant's place .. 4: the actuator's).
+    #[arg(long, default_value_t = 0, value_parser = clap::value_parser!(u8).range(0..5))]
+    stage: u8,
     /// `iox` (the rig's iceoryx2 ports) or `uds` (a Unix datagram socket).
     #[arg(long, value_parser = ["iox", "uds"])]
     transport: String,
@@ -72,6 +86,9 @@ pub struct Args {
     /// With `hybrid`: how long to spin before blocking (us).
     #[arg(long = "spin-us", default_value_t = 50.0)]
     spin_us: f64,
+    /// With `hybrid`: how long before the learned arrival to start polling (us).
+    #[arg(long = "lead-us", default_value_t = 150.0)]
+    lead_us: f64,
     /// The CPU to pin to (`none`: not pinned).
     #[arg(long, default_value = "none", value_parser = cpu)]
     cpu: Cpu,
@@ -111,6 +128,15 @@ impl Args {
         Duration::from_secs_f64(self.spin_us.max(0.0) * 1e-6)
     }
 
+    fn lead(&self) -> Duration {
+        Duration::from_secs_f64(self.lead_us.max(0.0) * 1e-6)
+    }
+
+    /// The samples' period: they are paced at the rate, as the realtime rig's ticks.
+    fn period(&self) -> Option<Duration> {
+        Some(Duration::from_secs_f64(1.0 / self.rate))
+    }
+
     /// The rig's domain: its iceoryx2 config file (or the rig's own defaults) with the
     /// bench's prefix.
     fn ipc_domain(&self) -> anyhow::Result<Domain> {
@@ -141,6 +167,7 @@ pub fn main() -> ExitCode {
         }
     }
     let r = match (a.role.as_str(), a.transport.as_str()) {
+        ("chain", _) => chain(&a),
         ("send", "iox") => send_iox(&a),
         ("recv", "iox") => recv_iox(&a),
         ("send", _) => send_uds(&a),
@@ -155,6 +182,16 @@ pub fn main() -> ExitCode {
     }
 }
 
+/// Sleeps until tick `k` of a clock started at `start` is due; returns when it was due.
+fn sleep_until_due(start: Instant, period: Duration, k: u64) -> Instant {
+    let due = start + period * k as u32;
+    let now = Instant::now();
+    if due > now {
+        std::thread::sleep(due - now);
+    }
+    due
+}
+
 /// Calls `send(seq, sent_ns)` once per period, `count` times, then the end marker.
 fn pace(a: &Args, mut send: impl FnMut(u64, u64) -> anyhow::Result<()>) -> anyhow::Result<()> {
     let period = Duration::from_secs_f64(1.0 / a.rate);
@@ -163,11 +200,7 @@ fn pace(a: &Args, mut send: impl FnMut(u64, u64) -> anyhow::Result<()>) -> anyho
         if sys::termination_requested() {
             break;
         }
-        let due = start + period * k as u32;
-        let now = Instant::now();
-        if due > now {
-            std::thread::sleep(due - now);
-        }
+        sleep_until_due(start, period, k);
         send(k, sys::now_ns())?;
     }
     // The receiver may have stopped at its count already: the markers may go nowhere.
@@ -225,10 +258,138 @@ impl Record {
 }
 
 fn ready(a: &Args) -> anyhow::Result<()> {
+    ready_as(a, "")
+}
+
+/// Writes `FILE.ready<suffix>`.
+fn ready_as(a: &Args, suffix: &str) -> anyhow::Result<()> {
     let mut p = a.out.clone().into_os_string();
-    p.push(".ready");
+    p.push(format!(".ready{suffix}"));
     std::fs::write(p, b"ready\n")?;
     Ok(())
+}
+
+/// A payload of a hop of the chain: the rig's own type, stamped by the chain.
+trait Link: Payload + Default + Stamped {
+    fn set_stamp(&mut self, s: Stamp);
+}
+
+macro_rules! link {
+    ($($t:ty),*) => {$(
+        impl Link for $t {
+            fn set_stamp(&mut self, s: Stamp) {
+                self.stamp = s;
+            }
+        }
+    )*};
+}
+
+link!(PsdFrame, Bulbs, Estimate, SupervisorCommand, ValveCommand);
+
+/// The service of hop `i` of the chain (from stage `i` to stage `i + 1`, the last back
+/// to stage 0).
+fn hop(i: u8) -> String {
+    format!("float/bench/chain/{i}")
+}
+
+/// One stage of the bare chain, with the rig's payload on each side.
+fn chain(a: &Args) -> anyhow::Result<()> {
+    let node = RigNode::new(&a.ipc_domain()?, &format!("bench-chain-{}", a.stage))?
+        .with_wait(a.wait, a.spin())
+        .with_prediction(a.period(), a.lead());
+    match a.stage {
+        0 => chain_head::<PsdFrame, ValveCommand>(a, &node),
+        1 => chain_link::<PsdFrame, Bulbs>(a, &node),
+        2 => chain_link::<Bulbs, Estimate>(a, &node),
+        3 => chain_link::<Estimate, SupervisorCommand>(a, &node),
+        _ => chain_link::<SupervisorCommand, ValveCommand>(a, &node),
+    }
+}
+
+/// Stages 1-4: every input sample out again at once (its stamp kept, `sent_ns` new),
+/// until the end marker passed or the run's time is over.
+fn chain_link<I: Link, O: Link>(a: &Args, node: &RigNode) -> anyhow::Result<()> {
+    let s = node.subscriber(&Topic::<I>::named(hop(a.stage - 1)))?;
+    let p = node.publisher(&Topic::<O>::named(hop(a.stage)))?;
+    ready_as(a, &a.stage.to_string())?;
+    let end = give_up(a);
+    while !sys::termination_requested() && Instant::now() < end {
+        if !s.wait(Duration::from_millis(100))? {
+            continue;
+        }
+        while let Some(m) = s.try_recv()? {
+            let mut out = O::default();
+            out.set_stamp(Stamp {
+                sent_ns: sys::now_ns(),
+                ..m.stamp()
+            });
+            p.send(out)?;
+            if m.stamp().tick == END {
+                return Ok(());
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Stage 0: a tick per period as the realtime plant sends it, then the wait for that
+/// tick's sample from stage 4 until the next tick is due; records when each came back.
+fn chain_head<O: Link, I: Link>(a: &Args, node: &RigNode) -> anyhow::Result<()> {
+    let p = node.publisher(&Topic::<O>::named(hop(0)))?;
+    let s = node.subscriber(&Topic::<I>::named(hop(4)))?;
+    ready_as(a, "0")?;
+    let mut rec = Record::new(a);
+    let period = Duration::from_secs_f64(1.0 / a.rate);
+    let start = Instant::now();
+    let take = |rec: &mut Record| -> anyhow::Result<()> {
+        while let Some(m) = s.try_recv()? {
+            let now = sys::now_ns();
+            let st = m.stamp();
+            rec.got(st.tick, st.tick_ns, now);
+        }
+        Ok(())
+    };
+    for k in 0..a.count {
+        if sys::termination_requested() {
+            break;
+        }
+        let due = sleep_until_due(start, period, k);
+        let mut m = O::default();
+        let t = sys::now_ns();
+        m.set_stamp(Stamp {
+            tick: k,
+            // The tick's publication time rides along, so stage 0 knows it on return.
+            tick_ns: t,
+            sent_ns: t,
+        });
+        p.send(m)?;
+        // Wait for this tick's return until the next tick is due.
+        let next = due + period;
+        loop {
+            let left = next.saturating_duration_since(Instant::now());
+            if left.is_zero() || !s.wait(left)? {
+                break;
+            }
+            take(&mut rec)?;
+            if rec.rows.last().is_some_and(|r| r.0 == k) {
+                break;
+            }
+        }
+    }
+    let mut m = O::default();
+    m.set_stamp(Stamp {
+        tick: END,
+        tick_ns: 0,
+        sent_ns: sys::now_ns(),
+    });
+    p.send(m)?;
+    let t = Instant::now();
+    while t.elapsed() < Duration::from_millis(200) {
+        if s.wait(Duration::from_millis(20))? {
+            take(&mut rec)?;
+        }
+    }
+    rec.write(a)
 }
 
 /// How long the receiver waits for the sender at most: its whole run and some.
@@ -237,7 +398,9 @@ fn give_up(a: &Args) -> Instant {
 }
 
 fn recv_iox(a: &Args) -> anyhow::Result<()> {
-    let node = RigNode::new(&a.ipc_domain()?, "bench-recv")?.with_wait(a.wait, a.spin());
+    let node = RigNode::new(&a.ipc_domain()?, "bench-recv")?
+        .with_wait(a.wait, a.spin())
+        .with_prediction(a.period(), a.lead());
     let s = node.subscriber(&SERVICE)?;
     let mut rec = Record::new(a);
     ready(a)?;

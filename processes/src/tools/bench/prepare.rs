@@ -111,20 +111,18 @@ fn check_options(opts: &BenchOptions, rig: &RigConfig, file: &str) -> Result<f64
     Ok(rate)
 }
 
-/// The physics rate: the rig's when it is a whole multiple of `rate`, else the nearest
-/// multiple (with a note).
+/// The physics rate: the rig file's physics steps per tick at `rate` (at the rig's own
+/// rate its `physics_rate_hz`; at `--rate 1000` on the shipped rig, 10 kHz), with a note
+/// when it differs from the file's.
 fn physics_rate(rig: &RigConfig, rate: f64, notes: &mut Vec<String>) -> f64 {
-    let r = rig.physics_rate_hz / rate;
-    if (r - r.round()).abs() < 1e-9 && r >= 1.0 {
-        rig.physics_rate_hz
-    } else {
-        let p = rate * r.round().max(1.0);
+    let substeps = (rig.physics_rate_hz / rig.control_rate_hz).round().max(1.0);
+    let p = rate * substeps;
+    if (p - rig.physics_rate_hz).abs() > 1e-9 * p {
         notes.push(format!(
-            "physics_rate_hz {} is not a multiple of {rate} Hz: the plant integrates at {p} Hz",
-            rig.physics_rate_hz
+            "the plant integrates at {p} Hz: the rig file's {substeps} physics steps a tick"
         ));
-        p
     }
+    p
 }
 
 /// The user's rig file with its scenario and PSD calibration as absolute paths (the
@@ -178,6 +176,10 @@ fn timing_table(
         "hybrid_spin_us".into(),
         toml::Value::Float(rig.timing.hybrid_spin_us),
     );
+    t.insert(
+        "hybrid_lead_us".into(),
+        toml::Value::Float(rig.timing.hybrid_lead_us),
+    );
     t.insert("placement".into(), placement_value.clone());
     t.insert("record".into(), toml::Value::Boolean(record));
     t.insert(
@@ -188,6 +190,15 @@ fn timing_table(
         "lock_memory".into(),
         toml::Value::Boolean(fifo > 0 || rig.timing.lock_memory),
     );
+    if fifo > 0 && !rig.timing.priorities.is_empty() {
+        let own = rig
+            .timing
+            .priorities
+            .iter()
+            .map(|(k, v)| (k.clone(), toml::Value::Integer(i64::from(*v))))
+            .collect::<toml::Table>();
+        t.insert("priorities".into(), toml::Value::Table(own));
+    }
     toml::Value::Table(t)
 }
 

@@ -17,7 +17,7 @@ use plotters::prelude::*;
 
 use super::baselines::HopKind;
 use super::stalls::overlaps;
-use super::stats::{d, Fate, RigFigures, Series, HOPS};
+use super::stats::{d, Fate, RigFigures, Series, HOPS, PLANT_PARTS};
 use super::{Prepared, Results, WARMUP_TICKS};
 use crate::say;
 use crate::tools::up::Outcome;
@@ -78,9 +78,15 @@ pub(super) fn announce(pr: &Prepared, dir: &Path, base_s: f64, kinds: &[HopKind]
         placement
     );
     if pr.rig.timing.fifo_priority > 0 {
+        let t = &pr.rig.timing;
         say!(
-            "  SCHED_FIFO priority {} with mlockall for every process and baseline peer",
-            pr.rig.timing.fifo_priority
+            "  SCHED_FIFO with mlockall, priorities {} (recorder {}), the baseline peers as the stages they stand for",
+            PIPELINE
+                .iter()
+                .map(|p| format!("{p} {}", t.priority_of(p)))
+                .collect::<Vec<_>>()
+                .join(", "),
+            t.priority_of("recorder")
         );
     }
     say!(
@@ -159,7 +165,11 @@ pub(super) fn write_report(pr: &Prepared, dir: &Path, r: &Results) -> Result<()>
 /// baselines, each with the baseline it is compared with.
 fn latency_table(r: &Results) -> Vec<TableRow<'_>> {
     let Results {
-        rf, bases, kind_of, ..
+        rf,
+        bases,
+        kind_of,
+        chain,
+        ..
     } = r;
     let base_of = |k: HopKind| bases.iter().find(|b| b.0.tag() == k.tag()).unwrap();
     let get = |name: &str| rf.get(name);
@@ -169,6 +179,11 @@ fn latency_table(r: &Results) -> Vec<TableRow<'_>> {
     table.push((
         "end to end (plant tick -> its valve command at the plant)".into(),
         e2e,
+        Some((chain.q(0.5), chain.q(0.99))),
+    ));
+    table.push((
+        "bare five-stage chain, end to end (no work)".into(),
+        chain,
         Some((sum_base(0.5), sum_base(0.99))),
     ));
     for (i, h) in HOPS.iter().enumerate() {
@@ -189,6 +204,27 @@ fn latency_table(r: &Results) -> Vec<TableRow<'_>> {
     }
     for p in PIPELINE {
         table.push((format!("compute {p}"), get(&format!("compute_{p}")), None));
+    }
+    for part in PLANT_PARTS {
+        table.push((
+            format!("  plant's {part}"),
+            get(&format!("plant_{part}")),
+            None,
+        ));
+    }
+    for p in PIPELINE {
+        table.push((
+            format!("CPU time {p} (per tick)"),
+            get(&format!("cpu_{p}")),
+            None,
+        ));
+    }
+    for p in PIPELINE {
+        table.push((
+            format!("runnable, not running {p}"),
+            get(&format!("runq_{p}")),
+            None,
+        ));
     }
     for p in PIPELINE {
         let what = if p == "plant" {
@@ -266,11 +302,15 @@ fn format_table(table: &[TableRow]) -> Result<(String, String)> {
     }
     writeln!(
         out,
-        "  x: ratio to the bare iceoryx2 hop of the same kind (end to end: to the sum of the \
-         five hops' baselines at that percentile; Unix socket: to the iceoryx2 hop). A hop \
+        "  x: ratio to the bare iceoryx2 hop of the same kind (end to end: to the bare \
+         five-stage chain of the same run; the chain: to the sum of the five hops' baselines \
+         at that percentile; Unix socket: to the iceoryx2 hop). A hop \
          includes the next stage's work; its transport part ends when that stage took the \
          sample. Compute: input taken -> output stamped (the plant: its busy time in the tick, \
-         actuation wait excluded). Warm-up: the first {WARMUP_TICKS} ticks are left out. The bare \
+         actuation wait excluded; its parts: frames made, frames sent, step with its \
+         records), wall time, so it counts the time others preempted it. CPU time: what the \
+         process's thread ran per tick, and runnable, not running: how long it waited for a \
+         CPU (woken or preempted), both from the scheduler (/proc/thread-self/schedstat). Warm-up: the first {WARMUP_TICKS} ticks are left out. The bare \
          hops are paced at the rig's rate, so both ends sleep between samples (as the plant \
          and the PSD acquisition do); a later hop of the rig finds its receiver blocked \
          moments before and can beat them."
@@ -442,6 +482,7 @@ fn write_raw_files(dir: &Path, r: &Results) -> Result<()> {
         .series
         .iter()
         .chain(bases.iter().flat_map(|b| [&b.1, &b.2]))
+        .chain([&r.chain])
     {
         for v in &s.ns {
             writeln!(w, "{},{v}", s.name)?;
@@ -476,6 +517,15 @@ fn write_bench_toml(dir: &Path, pr: &Prepared, r: &Results, c: &Cycles, rtf: f64
         r.rf.series
             .iter()
             .chain(r.bases.iter().flat_map(|b| [&b.1, &b.2]))
+            .chain([&r.chain])
+    };
+    let ratio = |q: f64| {
+        let (a, b) = (r.rf.get("e2e").q(q), r.chain.q(q));
+        if a == 0 || b == 0 {
+            -1.0
+        } else {
+            a as f64 / b as f64
+        }
     };
     let summary = BenchSummary {
         rate_hz: pr.rate,
@@ -492,6 +542,8 @@ fn write_bench_toml(dir: &Path, pr: &Prepared, r: &Results, c: &Cycles, rtf: f64
         p50_ns: all().map(|s| (s.name.clone(), s.q(0.5))).collect(),
         p99_ns: all().map(|s| (s.name.clone(), s.q(0.99))).collect(),
         per_tick: r.io.clone(),
+        e2e_over_chain_p50: ratio(0.5),
+        e2e_over_chain_p99: ratio(0.99),
     };
     std::fs::write(dir.join("bench.toml"), toml::to_string(&summary)?)?;
     Ok(())
@@ -541,7 +593,10 @@ fn plot_latency_cdf(dir: &Path, pr: &Prepared, r: &Results) -> Result<()> {
     let e2e = rf.get("e2e");
     let get = |name: &str| rf.get(name);
     crate::tools::plot::register_font()?;
-    let mut plotted: Vec<(String, &Series, bool)> = vec![("end to end".into(), e2e, false)];
+    let mut plotted: Vec<(String, &Series, bool)> = vec![
+        ("end to end".into(), e2e, false),
+        ("bare five-stage chain".into(), &r.chain, true),
+    ];
     for (i, h) in HOPS.iter().enumerate() {
         plotted.push((
             format!("hop {} {h}", i + 1),
@@ -581,7 +636,8 @@ fn write_ticks(path: &Path, f: &RigFigures) -> Result<()> {
     let mut w = std::io::BufWriter::new(std::fs::File::create(path)?);
     let mut h = String::from("tick,due_ns");
     for p in PIPELINE {
-        h += &format!(",{p}_start_ns,{p}_recv_ns,{p}_sent_ns,{p}_compute_ns");
+        h +=
+            &format!(",{p}_start_ns,{p}_recv_ns,{p}_sent_ns,{p}_compute_ns,{p}_cpu_ns,{p}_runq_ns");
     }
     h += ",e2e_ns,fate,stall";
     writeln!(w, "{h}")?;
@@ -592,10 +648,10 @@ fn write_ticks(path: &Path, f: &RigFigures) -> Result<()> {
             match r {
                 Some(r) => write!(
                     w,
-                    ",{},{},{},{}",
-                    r.start_ns, r.recv_ns, r.sent_ns, r.compute_ns
+                    ",{},{},{},{},{},{}",
+                    r.start_ns, r.recv_ns, r.sent_ns, r.compute_ns, r.cpu_ns, r.runq_ns
                 )?,
-                None => write!(w, ",,,,")?,
+                None => write!(w, ",,,,,,")?,
             }
         }
         let e2e = d(p.sent_ns, p.recv_ns)

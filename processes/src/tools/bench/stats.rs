@@ -48,6 +48,9 @@ pub(super) struct Tick {
     pub(super) r: [Option<TickRecord>; 5],
 }
 
+/// The plant's parts of a tick, as in [`TickRecord::parts_ns`].
+pub(super) const PLANT_PARTS: [&str; 3] = ["frames", "sends", "step"];
+
 /// The hops of the ring: stage i -> stage i + 1 (the last back to the plant).
 pub(super) const HOPS: [&str; 5] = [
     "plant->psd",
@@ -130,6 +133,9 @@ pub(super) fn rig_figures(
     let mut hop: [Vec<u64>; 5] = Default::default();
     let mut wake: [Vec<u64>; 5] = Default::default();
     let mut compute: [Vec<u64>; 5] = Default::default();
+    let mut cpu: [Vec<u64>; 5] = Default::default();
+    let mut runq: [Vec<u64>; 5] = Default::default();
+    let mut parts: [Vec<u64>; 3] = Default::default();
     let mut late: [Vec<u64>; 5] = Default::default();
     let mut fates = Vec::with_capacity(ticks.len());
     for t in &ticks {
@@ -157,6 +163,16 @@ pub(super) fn rig_figures(
         for (i, r) in t.r.iter().enumerate() {
             let Some(r) = r else { continue };
             compute[i].push(r.compute_ns);
+            // Zero: no scheduler statistics on this host (or a first-version record).
+            if r.cpu_ns > 0 {
+                cpu[i].push(r.cpu_ns);
+                runq[i].push(r.runq_ns);
+            }
+            if i == 0 && r.parts_ns.iter().any(|x| *x > 0) {
+                for (k, v) in r.parts_ns.iter().enumerate() {
+                    parts[k].push(*v);
+                }
+            }
             let at = if i == 0 { r.start_ns } else { r.sent_ns };
             if let Some(v) = d(p.due_ns, at) {
                 late[i].push(v);
@@ -193,6 +209,15 @@ pub(super) fn rig_figures(
     for (i, v) in compute.into_iter().enumerate() {
         series.push(Series::new(format!("compute_{}", PIPELINE[i]), v));
     }
+    for (i, v) in cpu.into_iter().enumerate() {
+        series.push(Series::new(format!("cpu_{}", PIPELINE[i]), v));
+    }
+    for (i, v) in runq.into_iter().enumerate() {
+        series.push(Series::new(format!("runq_{}", PIPELINE[i]), v));
+    }
+    for (k, v) in parts.into_iter().enumerate() {
+        series.push(Series::new(format!("plant_{}", PLANT_PARTS[k]), v));
+    }
     for (i, v) in late.into_iter().enumerate() {
         series.push(Series::new(format!("lateness_{}", PIPELINE[i]), v));
     }
@@ -228,6 +253,7 @@ mod tests {
             recv_ns: recv,
             sent_ns: sent,
             compute_ns: 1,
+            ..TickRecord::default()
         };
         let mut ticks = Vec::new();
         for k in 0..20u64 {
