@@ -95,7 +95,7 @@ fn pick(seed: u64, lo: u64, hi: u64) -> u64 {
 /// per record).
 fn plant_ticks(dir: &Path) -> u64 {
     std::fs::metadata(dir.join("timing_plant.bin"))
-        .map(|m| m.len().saturating_sub(8) / 88)
+        .map(|m| m.len().saturating_sub(8) / float_shared::rig::timing::TICK_RECORD_BYTES as u64)
         .unwrap_or(0)
 }
 

@@ -323,7 +323,7 @@ pub fn tick_log(path: &Path) -> Vec<[u64; 6]> {
     }
     assert_eq!(&b[..8], b"FLTTICK2", "{}: not a tick log", path.display());
     b[8..]
-        .chunks_exact(88)
+        .chunks_exact(float_shared::rig::timing::TICK_RECORD_BYTES)
         .map(|c| {
             std::array::from_fn(|i| u64::from_le_bytes(c[8 * i..8 * i + 8].try_into().unwrap()))
         })

@@ -371,7 +371,7 @@ impl<T: Payload> Sub<T> {
         let deadline = Instant::now() + timeout;
         match self.wait {
             WaitMode::Event => self.block(deadline),
-            WaitMode::Spin => self.spin_until(deadline),
+            WaitMode::Spin => self.poll_until(deadline, false),
             WaitMode::Hybrid => self.hybrid(deadline),
         }
     }
@@ -407,7 +407,7 @@ impl<T: Payload> Sub<T> {
             }
             None => start + self.spin,
         };
-        if self.yield_until(deadline.min(spin_end))? {
+        if self.poll_until(deadline.min(spin_end), true)? {
             self.take_notification();
             self.arrived();
             return Ok(true);
@@ -436,8 +436,10 @@ impl<T: Payload> Sub<T> {
         }
     }
 
-    /// Polls until a sample is buffered, `deadline` passes or SIGTERM comes.
-    fn spin_until(&self, deadline: Instant) -> Result<bool, IpcError> {
+    /// Polls until a sample is buffered, `deadline` passes or SIGTERM comes; with
+    /// `yielding`, gives the CPU to any other runnable thread of its priority between
+    /// polls (`sched_yield`), so a producer on the same CPU is not starved.
+    fn poll_until(&self, deadline: Instant, yielding: bool) -> Result<bool, IpcError> {
         loop {
             if self.has_samples()? {
                 return Ok(true);
@@ -445,21 +447,11 @@ impl<T: Payload> Sub<T> {
             if termination_requested() || Instant::now() >= deadline {
                 return Ok(false);
             }
-            std::hint::spin_loop();
-        }
-    }
-
-    /// Polls like [`Sub::spin_until`], giving the CPU to any other runnable thread of its
-    /// priority between polls (`sched_yield`): a producer on the same CPU is not starved.
-    fn yield_until(&self, deadline: Instant) -> Result<bool, IpcError> {
-        loop {
-            if self.has_samples()? {
-                return Ok(true);
+            if yielding {
+                std::thread::yield_now();
+            } else {
+                std::hint::spin_loop();
             }
-            if termination_requested() || Instant::now() >= deadline {
-                return Ok(false);
-            }
-            std::thread::yield_now();
         }
     }
 

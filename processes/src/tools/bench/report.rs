@@ -212,19 +212,13 @@ fn latency_table(r: &Results) -> Vec<TableRow<'_>> {
             None,
         ));
     }
-    for p in PIPELINE {
-        table.push((
-            format!("CPU time {p} (per tick)"),
-            get(&format!("cpu_{p}")),
-            None,
-        ));
-    }
-    for p in PIPELINE {
-        table.push((
-            format!("runnable, not running {p}"),
-            get(&format!("runq_{p}")),
-            None,
-        ));
+    for (label, series) in [
+        ("CPU time (per tick)", "cpu"),
+        ("runnable, not running", "runq"),
+    ] {
+        for p in PIPELINE {
+            table.push((format!("{label} {p}"), get(&format!("{series}_{p}")), None));
+        }
     }
     for p in PIPELINE {
         let what = if p == "plant" {
