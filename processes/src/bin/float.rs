@@ -76,6 +76,21 @@ enum Cmd {
         /// No progress lines.
         #[arg(long)]
         quiet: bool,
+        /// Watch the run in the Rerun viewer: `--view` spawns one, `--view ADDR` sends to
+        /// a running one (`rerun+http://127.0.0.1:9876/proxy`). The view only reads the
+        /// rig's services; the run goes on if it (or the viewer) dies.
+        #[arg(long, num_args = 0..=1, default_missing_value = "spawn", value_name = "ADDR")]
+        view: Option<String>,
+    },
+    /// The rig, a recorded run or a plan in the Rerun viewer (runs `float-view`):
+    /// `float view RUN_DIR|RUN.mcap|PLAN_DIR [--save FILE.rrd | --connect ADDR]`, or
+    /// `float view --rig RIG.toml [--connect ADDR]` to join a running rig.
+    /// `float view --help` lists its options.
+    #[command(disable_help_flag = true)]
+    View {
+        /// The arguments of `float-view`.
+        #[arg(trailing_var_arg = true, allow_hyphen_values = true)]
+        args: Vec<std::ffi::OsString>,
     },
     /// Latency benchmark: the process set in realtime with per-tick timing records, bare
     /// iceoryx2 and Unix-socket hops as baselines, a host-stall detector, and the lockstep
@@ -259,7 +274,9 @@ fn main() -> ExitCode {
             out,
             max_wall,
             quiet,
-        } => cmd_up(&rig, check, out, max_wall, quiet),
+            view,
+        } => cmd_up(&rig, check, out, max_wall, quiet, view),
+        Cmd::View { args } => return cmd_view(&args),
         Cmd::Bench {
             rig,
             rate,
@@ -368,6 +385,9 @@ fn load(scenario: Option<&Path>) -> Result<Scenario, Failure> {
     }
 }
 
+/// The scenario file kept in a plan's record folder.
+const PLAN_SCENARIO: &str = "scenario.toml";
+
 fn cmd_plan(
     scenario: Option<&Path>,
     out: &Path,
@@ -409,6 +429,18 @@ fn cmd_plan(
     let t1 = Instant::now();
     float_shared::records::plan::write_plan(&plan, staged.dir(), dt)
         .map_err(|e| runtime(format!("writing {}: {e}", out.display())))?;
+    // The scenario beside its record: what `float view` draws the units and nozzles from.
+    let text = match scenario {
+        Some(p) => std::fs::read_to_string(p)
+            .map_err(|e| runtime(format!("reading {}: {e}", p.display())))?,
+        None => float_shared::scenario::DEFAULT_SCENARIO.to_string(),
+    };
+    std::fs::write(staged.dir().join(PLAN_SCENARIO), text).map_err(|e| {
+        runtime(format!(
+            "writing {}: {e}",
+            out.join(PLAN_SCENARIO).display()
+        ))
+    })?;
     staged.commit().map_err(folder_failure)?;
     let t_write = t1.elapsed();
     say!(
@@ -428,13 +460,52 @@ fn cmd_plan(
     Ok(())
 }
 
+/// `float view ARGS`: runs `float-view ARGS`, with its exit code.
+fn cmd_view(args: &[std::ffi::OsString]) -> ExitCode {
+    let bin = match float_processes::tools::view::binary() {
+        Ok(b) => b,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            return ExitCode::from(2);
+        }
+    };
+    match std::process::Command::new(&bin).args(args).status() {
+        Ok(st) => match st.code() {
+            Some(0) => ExitCode::SUCCESS,
+            Some(c) => ExitCode::from(u8::try_from(c).unwrap_or(1)),
+            None => ExitCode::from(1),
+        },
+        Err(e) => {
+            eprintln!("error: starting {}: {e}", bin.display());
+            ExitCode::from(1)
+        }
+    }
+}
+
 fn cmd_up(
     rig: &Path,
     check: bool,
     out: Option<PathBuf>,
     max_wall: Option<f64>,
     quiet: bool,
+    view: Option<String>,
 ) -> Result<(), Failure> {
+    use float_processes::tools::view::{self as view_tool, ViewTarget};
+    let view = match view.as_deref() {
+        None => None,
+        Some("spawn") => Some(ViewTarget::Spawn),
+        Some(addr) if addr.starts_with("rerun+http://") || addr.starts_with("rerun+https://") => {
+            Some(ViewTarget::Connect(addr.to_string()))
+        }
+        Some(addr) => {
+            return Err(bad_input(format!(
+                "--view {addr}: a viewer's address is rerun+http://HOST:PORT/proxy"
+            )))
+        }
+    };
+    if view.is_some() {
+        view_tool::binary().map_err(|e| bad_input(format!("--view: {e:#}")))?;
+    }
     if check {
         let (cfg, sc) = float_processes::tools::up::check(rig).map_err(bad_input)?;
         if let Some(o) = &out {
@@ -460,6 +531,7 @@ fn cmd_up(
         out,
         max_wall: max_wall.map(std::time::Duration::from_secs_f64),
         quiet,
+        view,
         ..Default::default()
     };
     let (dir, outcome) =

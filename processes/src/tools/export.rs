@@ -7,53 +7,27 @@
 //! damage and says where the damage starts; a file that is not MCAP is refused.
 
 use std::collections::BTreeMap;
-use std::fs::File;
-use std::io::Read;
 use std::path::{Path, PathBuf};
 
+use super::mcap_in::{Item, ReadError, RunReader};
+use crate::stages::recorder::csv_out::CsvOut;
+use crate::stages::recorder::RecordError;
 use float_shared::records::folder::{self, FolderError, Kind};
 use float_shared::rig::{TimingConfig, PIPELINE};
-use float_shared::scenario::Scenario;
 use float_shared::wire::{
     services, EncoderFrame, Estimate, PlantEventMsg, PlantTick, PsdFrame, StepLog, TickRecord,
     Truth,
 };
-use mcap::records::Record;
-use mcap::sans_io::linear_reader::{LinearReadEvent, LinearReader};
-
-use crate::stages::recorder::csv_out::CsvOut;
-use crate::stages::recorder::{RecordError, SCENARIO_KEY};
 
 /// Why an export failed.
 #[derive(Debug, thiserror::Error)]
 pub enum ExportError {
-    /// Not an MCAP file (bad input: exit 2).
-    #[error("{0}: not an MCAP file (no MCAP magic at its start)")]
-    NotMcap(PathBuf),
-    /// An MCAP file without the recorder's scenario (bad input: exit 2).
-    #[error(
-        "{0}: no `{SCENARIO_KEY}` metadata before the first message: not a run.mcap of float up"
-    )]
-    NoScenario(PathBuf),
-    /// The scenario it carries does not load (bad input: exit 2).
-    #[error("{file}: its scenario: {msg}")]
-    Scenario {
-        /// The MCAP file.
-        file: PathBuf,
-        /// Why.
-        msg: String,
-    },
+    /// The MCAP file cannot be read (not MCAP, no scenario, an I/O error).
+    #[error(transparent)]
+    Read(#[from] ReadError),
     /// The output folder is refused (exit 2) or cannot be made.
     #[error(transparent)]
     Folder(#[from] FolderError),
-    /// Reading the file failed.
-    #[error("{path}: {source}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// Why.
-        source: std::io::Error,
-    },
     /// Writing the records failed.
     #[error(transparent)]
     Record(#[from] RecordError),
@@ -63,11 +37,9 @@ impl ExportError {
     /// Whether it is bad input (exit 2) rather than a failure (exit 1).
     pub fn is_bad_input(&self) -> bool {
         match self {
-            ExportError::NotMcap(_) | ExportError::NoScenario(_) | ExportError::Scenario { .. } => {
-                true
-            }
+            ExportError::Read(r) => r.is_bad_input(),
             ExportError::Folder(f) => f.is_refusal(),
-            _ => false,
+            ExportError::Record(_) => false,
         }
     }
 }
@@ -95,92 +67,33 @@ pub fn default_out(mcap: &Path) -> PathBuf {
 
 /// Writes the CSV folder `out` from the run's MCAP file `mcap`.
 pub fn export(mcap: &Path, out: &Path) -> Result<Exported, ExportError> {
-    let io = |source| ExportError::Io {
-        path: mcap.to_path_buf(),
-        source,
-    };
-    let mut file = File::open(mcap).map_err(io)?;
-    let mut magic = [0u8; 8];
-    let n = read_full(&mut file, &mut magic).map_err(io)?;
-    if n < magic.len() || magic != mcap::MAGIC {
-        return Err(ExportError::NotMcap(mcap.to_path_buf()));
-    }
+    let mut reader = RunReader::open(mcap)?;
     let staged = folder::Staged::new(out, Kind::Run)?;
-    let mut file = File::open(mcap).map_err(io)?;
-    let mut reader = LinearReader::new();
-    let mut topics: BTreeMap<u16, String> = BTreeMap::new();
     let mut csv: Option<CsvOut> = None;
     let mut found = Exported::default();
-    let mut offset = 0u64;
     let timing: Vec<String> = PIPELINE.iter().map(|p| services::timing(p)).collect();
     let timing_on = TimingConfig {
         record: true,
         ..TimingConfig::default()
     };
-    loop {
-        let event = match reader.next_event() {
-            None => break,
-            Some(Ok(e)) => e,
-            Some(Err(e)) => {
-                found.damage = Some((e.to_string(), offset));
-                break;
+    while let Some(item) = reader.next_item()? {
+        match item {
+            Item::Scenario(sc) => {
+                // Every timing log (empty ones are removed at the end).
+                csv = Some(CsvOut::create(staged.dir(), &sc.model, &timing_on, false)?);
             }
-        };
-        match event {
-            LinearReadEvent::ReadRequest(need) => {
-                let buf = reader.insert(need);
-                let n = read_full(&mut file, buf).map_err(io)?;
-                reader.notify_read(n);
-                offset += n as u64;
-            }
-            LinearReadEvent::Record { data, opcode } => {
-                let rec = match mcap::parse_record(opcode, data) {
-                    Ok(r) => r,
-                    Err(e) => {
-                        found.damage = Some((e.to_string(), offset));
-                        break;
-                    }
-                };
-                match rec {
-                    Record::Metadata(m) if csv.is_none() => {
-                        if let Some(text) = m.metadata.get(SCENARIO_KEY) {
-                            let sc = Scenario::from_str(
-                                text,
-                                &format!("{}: {SCENARIO_KEY}", mcap.display()),
-                                "run",
-                            )
-                            .map_err(|e| ExportError::Scenario {
-                                file: mcap.to_path_buf(),
-                                msg: e.to_string(),
-                            })?;
-                            // Every timing log (empty ones are removed at the end).
-                            csv = Some(CsvOut::create(staged.dir(), &sc.model, &timing_on, false)?);
-                        }
-                    }
-                    Record::Channel(c) => {
-                        topics.insert(c.id, c.topic);
-                    }
-                    Record::Message { header, data } => {
-                        let Some(topic) = topics.get(&header.channel_id) else {
-                            continue;
-                        };
-                        let Some(out) = csv.as_mut() else {
-                            return Err(ExportError::NoScenario(mcap.to_path_buf()));
-                        };
-                        *found.messages.entry(topic.clone()).or_default() += 1;
-                        if let Err(e) = dispatch(out, topic, &timing, &data) {
-                            found.damage = Some((format!("{topic}: {e}"), offset));
-                            break;
-                        }
-                    }
-                    _ => {}
+            Item::Message { topic, data, .. } => {
+                let out = csv.as_mut().expect("the reader gives the scenario first");
+                *found.messages.entry(topic.clone()).or_default() += 1;
+                if let Err(e) = dispatch(out, &topic, &timing, &data) {
+                    found.damage = Some((format!("{topic}: {e}"), reader.offset()));
+                    break;
                 }
             }
+            Item::Damage(why, at) => found.damage = Some((why, at)),
         }
     }
-    let Some(mut out) = csv else {
-        return Err(ExportError::NoScenario(mcap.to_path_buf()));
-    };
+    let mut out = csv.expect("the reader gives the scenario first");
     out.flush()?;
     drop(out);
     // Timing logs of processes that published no timing are empty files: removed.
@@ -227,18 +140,4 @@ enum DispatchError {
     Json(#[from] serde_json::Error),
     #[error(transparent)]
     Record(#[from] RecordError),
-}
-
-/// Reads until `buf` is full or the file ends; returns the bytes read.
-fn read_full(f: &mut File, buf: &mut [u8]) -> std::io::Result<usize> {
-    let mut n = 0;
-    while n < buf.len() {
-        match f.read(&mut buf[n..]) {
-            Ok(0) => break,
-            Ok(k) => n += k,
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
-            Err(e) => return Err(e),
-        }
-    }
-    Ok(n)
 }

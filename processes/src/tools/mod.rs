@@ -8,6 +8,8 @@ pub mod calibrate;
 pub mod campaign;
 pub mod console;
 pub mod export;
+pub mod mcap_in;
 pub mod plot;
 pub mod summary;
 pub mod up;
+pub mod view;

@@ -40,6 +40,9 @@ pub struct UpOptions {
     pub max_wall: Option<Duration>,
     /// Quiet: no progress lines.
     pub quiet: bool,
+    /// `--view`: the Rerun view joins the run as an observer (started before the
+    /// boundary, stopped first; its death does not stop the run).
+    pub view: Option<crate::tools::view::ViewTarget>,
 }
 
 impl Default for UpOptions {
@@ -49,6 +52,7 @@ impl Default for UpOptions {
             progress_every: Duration::from_secs(1),
             max_wall: None,
             quiet: false,
+            view: None,
         }
     }
 }
@@ -318,6 +322,8 @@ struct Set<'a> {
     watch: Watch,
     procs: Vec<Proc>,
     restarts: Vec<(String, String)>,
+    /// Observers that died (policy `ignore`) and how: the run went on without them.
+    gone: Vec<(String, String)>,
 }
 
 impl Set<'_> {
@@ -370,6 +376,9 @@ impl Set<'_> {
     /// one whose policy is restart is started again (ten restarts at most).
     fn check_children(&mut self, say: &dyn Fn(&str)) -> anyhow::Result<Option<Outcome>> {
         for p in self.procs.iter_mut() {
+            if self.gone.iter().any(|(n, _)| *n == p.entry.name) {
+                continue;
+            }
             let Ok(Some(st)) = p.child.try_wait() else {
                 continue;
             };
@@ -400,6 +409,11 @@ impl Set<'_> {
                 .map(|h| wire::msg(&h.msg));
             if let Some(why) = failed {
                 return Ok(Some(Outcome::Died(name, format!("{how}; {why}"))));
+            }
+            if policy == Policy::Ignore {
+                eprintln!("float up: the run goes on without {name} (policy \"ignore\")");
+                self.gone.push((name, how));
+                continue;
             }
             if policy == Policy::Restart && self.restarts.len() < 10 {
                 self.restarts.push((name.clone(), how));
@@ -496,7 +510,22 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
         }
     ));
     let node = RigNode::new(&rig.ipc, "float-up")?;
-    let list = rig.process_list();
+    let mut list = rig.process_list();
+    if let Some(target) = &opts.view {
+        let view = crate::tools::view::observer(target)?;
+        if list.iter().any(|e| e.name == view.name) {
+            bail!(
+                "--view: the rig's process list already has a process named {:?}",
+                view.name
+            );
+        }
+        // Before the boundary: it reads from the first tick on.
+        let at = list
+            .iter()
+            .position(|e| e.role == Role::Boundary)
+            .unwrap_or(list.len());
+        list.insert(at, view);
+    }
     let mut names: Vec<&str> = list.iter().filter_map(ProcessEntry::health_name).collect();
     names.sort_unstable();
     names.dedup();
@@ -510,6 +539,7 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
         watch,
         procs: Vec::new(),
         restarts: Vec::new(),
+        gone: Vec::new(),
     };
     let result = (|| -> anyhow::Result<Outcome> {
         if let Some(died) = set.start_all()? {

@@ -481,6 +481,9 @@ pub enum Policy {
     Restart,
     /// Stop the run safely (valves closed first).
     Stop,
+    /// Report its death and go on without it: only for an observer (a viewer, a logger),
+    /// which nothing on the control path depends on.
+    Ignore,
 }
 
 /// Per-process launch settings.
@@ -1291,6 +1294,22 @@ impl RigConfig {
                 ));
             }
         }
+        let ps = &self.processes;
+        for (name, p) in [
+            ("plant", &ps.plant),
+            ("psd", &ps.psd),
+            ("estimator", &ps.estimator),
+            ("supervisor", &ps.supervisor),
+            ("actuator", &ps.actuator),
+            ("recorder", &ps.recorder),
+        ] {
+            if p.policy == Policy::Ignore {
+                out.push(format!(
+                    "processes.{name}.policy: \"ignore\" is only for observers; the run \
+                     cannot go on without the {name} (use \"stop\" or \"restart\")"
+                ));
+            }
+        }
         self.validate_process_list(&mut out);
         let t = &self.timing;
         for (key, v) in [
@@ -1347,6 +1366,25 @@ mod tests {
         let cfg = RigConfig::from_file(&p).unwrap();
         assert_eq!(cfg.substeps(), 10);
         assert!(cfg.resolve(&cfg.scenario).exists());
+    }
+
+    #[test]
+    fn only_observers_may_be_ignored_when_they_die() {
+        for name in [
+            "plant",
+            "psd",
+            "estimator",
+            "supervisor",
+            "actuator",
+            "recorder",
+        ] {
+            let cfg: RigConfig =
+                toml::from_str(&format!("[processes]\n{name} = {{ policy = \"ignore\" }}"))
+                    .unwrap();
+            let want = format!("processes.{name}.policy: \"ignore\" is only for observers");
+            let p = cfg.validate();
+            assert!(p.iter().any(|m| m.starts_with(&want)), "{want}: {p:?}");
+        }
     }
 
     #[test]

@@ -291,6 +291,14 @@ pub fn validate(list: &[ProcessEntry]) -> Vec<String> {
         // and actuator would start over. A driver of the user's may restart.
         let cannot_resume = matches!(p.role, Role::Supervisor | Role::Actuator)
             || (p.role == Role::Boundary && p.health_name().is_some());
+        if p.policy == Policy::Ignore && p.role != Role::Observer {
+            out.push(format!(
+                "process[{i}].policy: \"ignore\" is only for observers; the run cannot go \
+                 on without {:?} ({}) (use \"stop\" or \"restart\")",
+                p.name,
+                p.role.name()
+            ));
+        }
         if p.policy == Policy::Restart && cannot_resume {
             out.push(format!(
                 "process[{i}].policy: \"restart\" is not supported for {:?} (it cannot \
@@ -500,7 +508,7 @@ mod tests {
 
     #[test]
     fn every_kind_of_bad_list_is_named() {
-        let cases: [(&str, &str); 9] = [
+        let cases: [(&str, &str); 10] = [
             (
                 "[[process]]\nname = \"d\"\ncommand = \"d\"\nrole = \"boundary\"\nstop = 0\n",
                 "process[5].stop: \"actuator\" (actuator) must stop before \"d\" (boundary)",
@@ -539,6 +547,10 @@ mod tests {
             (
                 "[[process]]\nname = \"p\"\ncommand = \"plant\"\nrole = \"boundary\"\npolicy = \"restart\"\n",
                 "process[5].policy: \"restart\" is not supported for \"p\"",
+            ),
+            (
+                "[[process]]\nname = \"p\"\ncommand = \"plant\"\nrole = \"boundary\"\npolicy = \"ignore\"\n",
+                "process[5].policy: \"ignore\" is only for observers; the run cannot go on without \"p\" (boundary)",
             ),
         ];
         for (extra, want) in cases {
