@@ -143,17 +143,22 @@ fn one_per_tick(v: &Value, path: &str, n: u64) {
     );
 }
 
-/// The poses of the recording equal the ground truth of `bodies.csv` to 1e-9, tick by
-/// tick (tick = the index of the output time), for every body.
-fn poses_equal_truth(v: &Value, bodies_csv: &Path) -> usize {
+/// Every pose of the recording equals the ground truth of its tick in `bodies.csv` (the
+/// tick is the index of the output time) to 1e-9; returns the poses checked and the
+/// ticks of the base (a live view may join late).
+fn poses_match_truth(v: &Value, bodies_csv: &Path) -> (usize, usize) {
     let (_, groups) = read_bodies(bodies_csv);
     let poses = v["poses"].as_object().expect("poses");
     let mut checked = 0;
-    for (tick, g) in groups.iter().enumerate() {
-        for (name, r) in g {
-            let rows = poses[name.as_str()].as_array().expect("pose rows");
-            let row = rows[tick].as_array().unwrap();
-            assert_eq!(row[0].as_u64(), Some(tick as u64), "{name}: tick {tick}");
+    for (name, rows) in poses {
+        for row in rows.as_array().unwrap() {
+            let row = row.as_array().unwrap();
+            let tick = row[0].as_u64().unwrap() as usize;
+            let r = &groups[tick]
+                .iter()
+                .find(|(n, _)| n == name)
+                .unwrap_or_else(|| panic!("{name} not in bodies.csv at tick {tick}"))
+                .1;
             for (k, want) in [r.x, r.y, r.theta].iter().enumerate() {
                 let got = row[1 + k].as_f64().unwrap();
                 assert!(
@@ -164,13 +169,16 @@ fn poses_equal_truth(v: &Value, bodies_csv: &Path) -> usize {
             checked += 1;
         }
     }
-    for (name, rows) in poses {
-        assert_eq!(
-            rows.as_array().unwrap().len(),
-            groups.len(),
-            "{name}: one pose per tick"
-        );
-    }
+    let base = poses["base"].as_array().map_or(0, Vec::len);
+    (checked, base)
+}
+
+/// [`poses_match_truth`], and every body has a pose at every tick of `bodies.csv`.
+fn poses_equal_truth(v: &Value, bodies_csv: &Path) -> usize {
+    let (_, groups) = read_bodies(bodies_csv);
+    let (checked, _) = poses_match_truth(v, bodies_csv);
+    let rows: usize = groups.iter().map(Vec::len).sum();
+    assert_eq!(checked, rows, "every body of every tick");
     checked
 }
 
@@ -231,7 +239,7 @@ fn a_plan_converts_to_rerun_and_reads_back() {
     let events = float_tests::read_events(&plan.join("events.csv")).len() as u64;
     assert_eq!(entity(&v, "/supervisor")["rows"].as_u64(), Some(events));
     let n = poses_equal_truth(&v, &plan.join("bodies.csv"));
-    assert_eq!(n as u64, frames * 17, "every body of every frame");
+    assert!(n as u64 >= frames * 11, "{n} poses");
 }
 
 /// The lockstep L assembly with per-tick timing records, once for the file's tests.
@@ -476,4 +484,48 @@ fn float_up_view_leaves_the_run_unchanged_without_or_losing_its_viewer() {
         want,
         "killing the viewer changed the records"
     );
+}
+
+#[test]
+fn the_live_view_joins_a_running_rig_and_draws_what_it_publishes() {
+    view_bin();
+    let rig = TestRig::new(env!("CARGO_TARGET_TMPDIR"), "viewlive", "", None);
+    let (dir, mut child) = rig.spawn_up("live", &[]);
+    let t = Instant::now();
+    while std::fs::metadata(dir.join("bodies.csv")).map_or(0, |m| m.len()) == 0 {
+        assert!(
+            t.elapsed() < Duration::from_secs(60),
+            "the run did not start"
+        );
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let rrd = rig.dir.join("live.rrd");
+    let out = float_view(&[
+        "--rig",
+        rig.rig.to_str().unwrap(),
+        "--save",
+        rrd.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("joined the rig"), "{err}");
+    assert!(child.wait().unwrap().success());
+    rig.assert_clean();
+    let v = read_rrd(&rrd);
+    let frames = read_bodies(&dir.join("bodies.csv")).1.len();
+    let (checked, base) = poses_match_truth(&v, &dir.join("bodies.csv"));
+    // Joined a moment after the start, then every tick: the readers' buffers hold more
+    // than the ticks of one 10 ms poll even at the lockstep rig's pace.
+    assert!(base * 2 > frames, "{base} of {frames} ticks drawn");
+    assert!(checked >= base * 11);
+    assert_eq!(ticks(&v, "/world/units/base") as usize, base);
+    for path in [
+        "/world/nozzles/n1",
+        "/world/estimate/RS",
+        "/world/bulbs/seen",
+        "/plots/hold",
+        "/supervisor/state",
+    ] {
+        assert!(ticks(&v, path) > 0, "{path}");
+    }
 }
