@@ -339,37 +339,42 @@ pub const PY_PACKAGES: [&str; 2] = ["mcap==1.6.0", "iceoryx2==0.10.0"];
 /// is missing or lacks one of them.
 pub fn python() -> PathBuf {
     static PY: std::sync::OnceLock<PathBuf> = std::sync::OnceLock::new();
-    PY.get_or_init(|| {
-        let venv = repo().join("target/py");
-        let py = venv.join("bin/python");
-        let has_all = |py: &Path| {
-            Command::new(py)
-                .args(["-c", "import mcap, iceoryx2"])
+    PY.get_or_init(|| venv("target/py", &PY_PACKAGES, "import mcap, iceoryx2"))
+        .clone()
+}
+
+/// The Python of the venv `dir` (relative to the repository) in which `check` (Python
+/// code) runs: made there, with `packages` from PyPI, when it is missing or `check`
+/// fails. Panics naming what could not be made.
+pub fn venv(dir: &str, packages: &[&str], check: &str) -> PathBuf {
+    let venv = repo().join(dir);
+    let py = venv.join("bin/python");
+    let has_all = |py: &Path| {
+        Command::new(py)
+            .args(["-c", check])
+            .status()
+            .is_ok_and(|s| s.success())
+    };
+    if !has_all(&py) {
+        let ok = (py.exists()
+            || Command::new("python3")
+                .args(["-m", "venv"])
+                .arg(&venv)
                 .status()
-                .is_ok_and(|s| s.success())
-        };
-        if !has_all(&py) {
-            let ok = (py.exists()
-                || Command::new("python3")
-                    .args(["-m", "venv"])
-                    .arg(&venv)
-                    .status()
-                    .is_ok_and(|s| s.success()))
-                && Command::new(venv.join("bin/pip"))
-                    .args(["install", "--quiet"])
-                    .args(PY_PACKAGES)
-                    .status()
-                    .is_ok_and(|s| s.success());
-            assert!(
-                ok && has_all(&py),
-                "could not make a Python venv with {PY_PACKAGES:?} in {} (python3 and \
-                 network needed once)",
-                venv.display()
-            );
-        }
-        py
-    })
-    .clone()
+                .is_ok_and(|s| s.success()))
+            && Command::new(venv.join("bin/pip"))
+                .args(["install", "--quiet"])
+                .args(packages)
+                .status()
+                .is_ok_and(|s| s.success());
+        assert!(
+            ok && has_all(&py),
+            "could not make a Python venv with {packages:?} in {} (python3 and network \
+             needed once)",
+            venv.display()
+        );
+    }
+    py
 }
 
 /// The rig's own five processes as a `[[process]]` list (recorder, actuator, supervisor,

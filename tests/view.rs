@@ -62,32 +62,11 @@ fn rerun_binary() -> PathBuf {
 fn rerun_python() -> PathBuf {
     static PY: OnceLock<PathBuf> = OnceLock::new();
     PY.get_or_init(|| {
-        let venv = repo().join("target/py-rerun");
-        let py = venv.join("bin/python");
-        let has = |py: &Path| {
-            Command::new(py)
-                .args(["-c", "import rerun; assert rerun.__version__ == '0.36.3'"])
-                .status()
-                .is_ok_and(|s| s.success())
-        };
-        if !has(&py) {
-            let ok = (py.exists()
-                || Command::new("python3")
-                    .args(["-m", "venv"])
-                    .arg(&venv)
-                    .status()
-                    .is_ok_and(|s| s.success()))
-                && Command::new(venv.join("bin/pip"))
-                    .args(["install", "--quiet", RERUN_SDK])
-                    .status()
-                    .is_ok_and(|s| s.success());
-            assert!(
-                ok && has(&py),
-                "could not make a Python venv with {RERUN_SDK} in {}",
-                venv.display()
-            );
-        }
-        py
+        float_tests::venv(
+            "target/py-rerun",
+            &[RERUN_SDK],
+            "import rerun; assert rerun.__version__ == '0.36.3'",
+        )
     })
     .clone()
 }
