@@ -206,6 +206,7 @@ fn a_plan_converts_to_rerun_and_reads_back() {
     }
     assert!(thrusts.iter().any(|r| r[1] > 0.0), "the plan fires n1");
     one_per_tick(&v, "/world/bulbs/true", frames);
+    one_per_tick(&v, "/world/grippers", frames);
     for sys in ["RS", "MS", "AS"] {
         one_per_tick(&v, &format!("/plots/rates/{sys}/vx"), frames);
         one_per_tick(&v, &format!("/world/truth/{sys}"), frames);

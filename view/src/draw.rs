@@ -5,7 +5,8 @@
 //! Entities (in the granite's frame F, metres; the 2-D view shows `world/**`):
 //! - `world/granite`: the granite's outline (static);
 //! - `world/units/<body>`: each body's outline at its true pose (`base`, `A1`..`B3`,
-//!   `MS`, `AS`, `W1`..), `world/slots`: the tables' slots;
+//!   `MS`, `AS`, `W1`..), `world/slots`: the tables' slots, `world/grippers`: the
+//!   gripper points P and Q with their jaws' direction;
 //! - `world/truth/<RS|MS|AS>`: each system's centre of mass, `world/estimate/<system>`
 //!   the estimator's (magenta) with its 3-sigma ellipse (`.../sigma`) and heading;
 //! - `world/nozzles/n1`..`n8`: an arrow along the push while the nozzle thrusts
@@ -310,6 +311,31 @@ impl Drawer {
                     .with_show_labels(false)
                     .with_radii([0.004])
                     .with_colors([Color::from_rgb(200, 200, 120)]),
+            )?;
+        }
+        // The grippers: their points and jaws.
+        let mut points = Vec::new();
+        let mut jaws = Vec::new();
+        for g in &self.scene.grippers {
+            if let Some(p) = self.pose(&g.link) {
+                let at = p.place(g.at);
+                points.push(c(at));
+                jaws.push(vec![c(at), c(at + p.turn(g.dir) * 0.03)]);
+            }
+        }
+        if !points.is_empty() {
+            self.rec.log(
+                "world/grippers",
+                &Points2D::new(points)
+                    .with_labels(self.scene.grippers.iter().map(|g| g.name))
+                    .with_radii([0.005])
+                    .with_colors([Color::from_rgb(120, 190, 240)]),
+            )?;
+            self.rec.log(
+                "world/grippers/jaws",
+                &LineStrips2D::new(jaws)
+                    .with_radii([0.003])
+                    .with_colors([Color::from_rgb(120, 190, 240)]),
             )?;
         }
         // Where the bulbs truly are.

@@ -4,7 +4,7 @@
 
 use std::collections::HashMap;
 
-use float_shared::model::Model;
+use float_shared::model::{ArmId, Model};
 use float_shared::records::plan::shapes;
 use float_shared::scenario::{Scenario, Step};
 use float_shared::world::body_names;
@@ -63,6 +63,19 @@ pub struct Slot {
     pub at: DVec2,
 }
 
+/// A gripper: the link it ends, its point and the direction of its jaws.
+#[derive(Clone, Debug)]
+pub struct Gripper {
+    /// The link (`A3`, `B3`).
+    pub link: String,
+    /// `P` (arm A) or `Q` (arm B), as in the paper.
+    pub name: &'static str,
+    /// The gripper point relative to the link's centre of mass, in the link's frame (m).
+    pub at: DVec2,
+    /// The jaws' direction (the gripper frame's x axis) in the link's frame.
+    pub dir: DVec2,
+}
+
 /// The rates a step's strategy wants of a table system once the step ends.
 #[derive(Clone, Debug)]
 pub struct Wanted {
@@ -90,6 +103,8 @@ pub struct Scene {
     pub bulbs: Vec<Bulb>,
     /// Every table's slots.
     pub slots: Vec<Slot>,
+    /// The two grippers.
+    pub grippers: Vec<Gripper>,
     /// The strategy's rates per PDK / PDR step.
     pub wanted: Vec<Wanted>,
 }
@@ -147,6 +162,18 @@ impl Scene {
                 at: s.pose.p - t.com,
             }));
         }
+        let grippers = [(ArmId::A, "P"), (ArmId::B, "Q")]
+            .into_iter()
+            .map(|(arm, name)| {
+                let a = m.robot.arm(arm);
+                Gripper {
+                    link: format!("{}3", arm.name()),
+                    name,
+                    at: a.gripper.p - a.links[2].com,
+                    dir: DVec2::from_angle(a.gripper.theta),
+                }
+            })
+            .collect();
         let wanted = sc
             .steps
             .iter()
@@ -173,6 +200,7 @@ impl Scene {
             nozzles,
             bulbs,
             slots,
+            grippers,
             wanted,
         }
     }
