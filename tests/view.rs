@@ -420,6 +420,28 @@ fn float_up_view_leaves_the_run_unchanged_without_or_losing_its_viewer() {
         "--view with no viewer changed the records"
     );
 
+    // No viewer to spawn: `--view` alone with no `rerun` on PATH.
+    let out_dir = rig.dir.join("nospawn");
+    let out = Command::new(bin("float"))
+        .args(["up", rig.rig.to_str().unwrap(), "--out"])
+        .arg(&out_dir)
+        .args(["--quiet", "--view"])
+        .env("PATH", "/usr/bin:/bin")
+        .current_dir(repo())
+        .output()
+        .expect("run float up");
+    rig.assert_clean();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{err}");
+    assert!(err.contains("the run goes on without view"), "{err}");
+    let log = std::fs::read_to_string(out_dir.join("view.log")).unwrap_or_default();
+    assert!(log.contains("spawning the viewer"), "{log}");
+    assert_eq!(
+        records(&out_dir),
+        want,
+        "--view with no viewer to spawn changed the records"
+    );
+
     // A real Rerun server, killed mid-run.
     let port = free_port();
     let mut server = Server(
