@@ -65,11 +65,17 @@ pub enum End {
     RunEnded,
     /// No sample for `idle` after the first.
     Idle,
+    /// No sample at all within [`FIRST_SAMPLE`]: no rig runs in the domain.
+    NoRig,
 }
+
+/// How long the view waits for a rig's first sample.
+pub const FIRST_SAMPLE: Duration = Duration::from_secs(30);
 
 impl Live {
     /// Draws what the rig publishes until a signal, the run's end (and a second after
-    /// it, for the last samples), or `idle` without a sample once samples came.
+    /// it, for the last samples), `idle` without a sample once samples came, or
+    /// [`FIRST_SAMPLE`] without any.
     /// Returns the ticks drawn and why it stopped.
     pub fn run(&mut self, d: &mut Drawer, idle: Duration) -> Result<(u64, End)> {
         let mut frames = 0u64;
@@ -120,6 +126,8 @@ impl Live {
                 last_sample = Instant::now();
             } else if seen && last_sample.elapsed() > idle {
                 return Ok((frames, End::Idle));
+            } else if !seen && last_sample.elapsed() > FIRST_SAMPLE {
+                return Ok((frames, End::NoRig));
             }
             if ended.is_some_and(|t| t.elapsed() > Duration::from_secs(1)) {
                 return Ok((frames, End::RunEnded));

@@ -205,6 +205,13 @@ fn run(args: &Args) -> Result<(), Failure> {
                 "float view: {frames} ticks drawn in {:.1} s; stopped: {end:?}",
                 t0.elapsed().as_secs_f64()
             );
+            if end == live::End::NoRig {
+                return Err(failed(format!(
+                    "no rig published in the domain of {} within {} s",
+                    args.rig.display(),
+                    live::FIRST_SAMPLE.as_secs()
+                )));
+            }
         }
     }
     Ok(())
