@@ -18,25 +18,25 @@ use serde_json::Value;
 /// The viewer's PyPI package, at the version the SDK is pinned to (`view/Cargo.toml`).
 const RERUN_SDK: &str = "rerun-sdk==0.36.3";
 
-/// `float-view`, built into `<target>/view` if missing.
+/// `float-view`, built into `<target>/view` (up to date: quick when `.ci/run` built it;
+/// the first time on a machine, the Rerun SDK's several minutes).
 fn view_bin() -> PathBuf {
     static BIN: OnceLock<PathBuf> = OnceLock::new();
     BIN.get_or_init(|| {
         let float = bin("float");
         let target = float.parent().and_then(Path::parent).expect("target dir");
         let view_target = target.join("view");
+        let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
+        let st = Command::new(cargo)
+            .args(["build", "--locked", "--manifest-path"])
+            .arg(repo().join("view/Cargo.toml"))
+            .arg("--target-dir")
+            .arg(&view_target)
+            .status()
+            .expect("run cargo");
+        assert!(st.success(), "building float-view failed");
         let exe = view_target.join("debug/float-view");
-        if !exe.exists() {
-            let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-            let st = Command::new(cargo)
-                .args(["build", "--locked", "--manifest-path"])
-                .arg(repo().join("view/Cargo.toml"))
-                .arg("--target-dir")
-                .arg(&view_target)
-                .status()
-                .expect("run cargo");
-            assert!(st.success(), "building float-view failed");
-        }
+        assert!(exe.is_file(), "{} not built", exe.display());
         exe
     })
     .clone()
@@ -398,8 +398,7 @@ fn float_up_view_leaves_the_run_unchanged_without_or_losing_its_viewer() {
             "--out",
             out_dir.to_str().unwrap(),
             "--quiet",
-            "--view",
-            &addr,
+            &format!("--view={addr}"),
         ]);
         rig.assert_clean();
         (out_dir, out)
@@ -461,7 +460,7 @@ fn float_up_view_leaves_the_run_unchanged_without_or_losing_its_viewer() {
         std::thread::sleep(Duration::from_millis(50));
     }
     let addr = format!("rerun+http://127.0.0.1:{port}/proxy");
-    let (dir, mut child) = rig.spawn_up("killed", &["--view", &addr]);
+    let (dir, mut child) = rig.spawn_up("killed", &[&format!("--view={addr}")]);
     // Kill the server once the run is under way (the plant's first ticks recorded).
     let t = Instant::now();
     while !dir.join("bodies.csv").is_file()
@@ -473,6 +472,10 @@ fn float_up_view_leaves_the_run_unchanged_without_or_losing_its_viewer() {
         );
         std::thread::sleep(Duration::from_millis(20));
     }
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "the run ended before its viewer could be killed"
+    );
     server.0.kill().unwrap();
     server.0.wait().unwrap();
     let st = child.wait().unwrap();

@@ -18,11 +18,14 @@
 //! - `plots/rates/<system>/<vx|vy|omega>` the true rates (mm/s, deg/s),
 //!   `plots/estimate/<system>/...` the estimator's, `plots/strategy/<system>/...` the
 //!   strategy's rates at the end of each PDK/PDR step (points);
-//! - `plots/valves/duty` (share of the eight valves' time open, 0..1),
+//! - `plots/valves/duty` (share of the eight valves' time open, 0..1; a plan: each
+//!   nozzle's thrust over its maximum, averaged),
 //!   `plots/valves/dead_man`, `plots/hold` (1 while the supervisor holds);
 //! - `plots/latency/end_to_end_us` (the plant's wait for the tick's valve command),
 //!   `plots/latency/<process>_us` (each process's work per cycle);
 //! - `supervisor`: the step log and the supervisor's state changes as text.
+
+use std::collections::VecDeque;
 
 use anyhow::Result;
 use float_shared::wire::{
@@ -45,6 +48,8 @@ pub const SIM_TIME: &str = "sim_time";
 const TRAIL_MAX: usize = 1024;
 /// A path point every this many ticks; the path is logged as often.
 const TRAIL_EVERY: u64 = 10;
+/// Ticks of true poses kept for the samples that come after a later truth.
+const HISTORY: usize = 256;
 /// Arrow length of a nozzle at its full thrust (m).
 const ARROW_FULL_M: f64 = 0.15;
 
@@ -107,6 +112,9 @@ pub struct Drawer {
     trails: [Trail; 3],
     /// The latest true pose of each body (indexed as `scene.bodies`).
     poses: Vec<Option<Pose>>,
+    /// The true poses of the last [`HISTORY`] ticks: the samples of a tick that come
+    /// after later truths (a live batch, a run's file order) are drawn at their own.
+    history: VecDeque<(u64, Vec<Option<Pose>>)>,
     /// The control period (s), once known: the simulated time of a timing record.
     period_s: Option<f64>,
     /// The supervisor's last state and step (its changes are logged as text).
@@ -123,6 +131,7 @@ impl Drawer {
             scene,
             trails: Default::default(),
             poses: vec![None; n],
+            history: VecDeque::with_capacity(HISTORY),
             period_s: None,
             last_state: None,
         };
@@ -262,6 +271,17 @@ impl Drawer {
         self.rec.set_duration_secs(SIM_TIME, t);
     }
 
+    /// At `tick`, its simulated time from the control period (a sample's own stamp is
+    /// the host's clock in realtime); off the `sim_time` timeline while the period is
+    /// not yet known.
+    fn at_tick(&mut self, tick: u64) {
+        self.rec.set_time_sequence(TICK, tick as i64);
+        match self.period_s {
+            Some(p) => self.rec.set_duration_secs(SIM_TIME, tick as f64 * p),
+            None => self.rec.disable_timeline(SIM_TIME),
+        }
+    }
+
     /// The ground truth of one tick: `bodies` as in `bodies.csv` (`[mass, inertia, x, y,
     /// theta, vx, vy, omega]`, in the order of the scene's names), `systems` RS, MS, AS.
     pub fn truth(
@@ -293,13 +313,17 @@ impl Drawer {
             self.rec
                 .log(format!("poses/{name}"), &Scalars::new([b[2], b[3], b[4]]))?;
         }
+        if self.history.len() == HISTORY {
+            self.history.pop_front();
+        }
+        self.history.push_back((tick, self.poses.clone()));
         // Slots move with their tables.
         let slots: Vec<([f32; 2], String)> = self
             .scene
             .slots
             .iter()
             .filter_map(|s| {
-                let p = self.pose(&s.table)?;
+                let p = self.pose(&s.table, tick)?;
                 Some((c(p.place(s.at)), format!("{}:{}", s.table, s.name)))
             })
             .collect();
@@ -317,7 +341,7 @@ impl Drawer {
         let mut points = Vec::new();
         let mut jaws = Vec::new();
         for g in &self.scene.grippers {
-            if let Some(p) = self.pose(&g.link) {
+            if let Some(p) = self.pose(&g.link, tick) {
                 let at = p.place(g.at);
                 points.push(c(at));
                 jaws.push(vec![c(at), c(at + p.turn(g.dir) * 0.03)]);
@@ -339,7 +363,7 @@ impl Drawer {
             )?;
         }
         // Where the bulbs truly are.
-        let bulbs: Vec<[f32; 2]> = self.true_bulbs().into_iter().flatten().map(c).collect();
+        let bulbs: Vec<[f32; 2]> = self.true_bulbs(tick).into_iter().flatten().map(c).collect();
         if !bulbs.is_empty() {
             self.rec.log(
                 "world/bulbs/true",
@@ -382,31 +406,45 @@ impl Drawer {
         self.truth(m.stamp.tick, m.t_s, &m.bodies[..n], &m.systems)
     }
 
-    fn pose(&self, body: &str) -> Option<Pose> {
+    /// The true pose of `body` at `tick` (the latest one if that tick's truth is not
+    /// kept).
+    fn pose(&self, body: &str, tick: u64) -> Option<Pose> {
         let i = self.scene.bodies.iter().position(|b| b == body)?;
-        self.poses[i]
+        match self.history.iter().rev().find(|(t, _)| *t == tick) {
+            Some((_, poses)) => poses[i],
+            None => self.poses[i],
+        }
     }
 
-    /// The bulbs' true positions (the latest truth), in the PSD frame's order.
-    fn true_bulbs(&self) -> Vec<Option<DVec2>> {
+    /// The bulbs' true positions at `tick`, in the PSD frame's order.
+    fn true_bulbs(&self, tick: u64) -> Vec<Option<DVec2>> {
         self.scene
             .bulbs
             .iter()
-            .map(|b| self.pose(&b.body).map(|p| p.place(b.at)))
+            .map(|b| self.pose(&b.body, tick).map(|p| p.place(b.at)))
             .collect()
     }
 
+    /// The duty of ideal valves giving `thrust` (each nozzle's thrust over its maximum,
+    /// averaged over the eight): a plan's, which has no valves.
+    pub fn ideal_duty(&self, thrust: &[f64; 8]) -> f64 {
+        self.scene
+            .nozzles
+            .iter()
+            .zip(thrust)
+            .filter(|(n, _)| n.max_n > 0.0)
+            .map(|(n, f)| (f / n.max_n).clamp(0.0, 1.0) / 8.0)
+            .sum()
+    }
+
     /// Each nozzle's thrust over the tick (N, `n1..n8`): an arrow on each that thrusts,
-    /// from its place on the base at the tick's true pose.
-    pub fn nozzles(&mut self, tick: u64, t: f64, thrust: &[f64; 8]) -> Result<()> {
+    /// from its place on the base at the tick's true pose; and the valves' `duty` (the
+    /// share of the eight valves' time open).
+    pub fn nozzles(&mut self, tick: u64, t: f64, thrust: &[f64; 8], duty: f64) -> Result<()> {
         self.at(tick, t);
-        let base = self.pose("base");
-        let mut duty = 0.0;
+        let base = self.pose("base", tick);
         for (i, (n, f)) in self.scene.nozzles.iter().zip(thrust).enumerate() {
             let path = format!("world/nozzles/n{}", i + 1);
-            if n.max_n > 0.0 {
-                duty += (f / n.max_n).clamp(0.0, 1.0) / 8.0;
-            }
             match base {
                 Some(p) if *f > 0.0 => self.rec.log(
                     path,
@@ -425,9 +463,14 @@ impl Drawer {
         Ok(())
     }
 
-    /// What the plant applied over a tick: the nozzles, the dead-man.
+    /// What the plant applied over a tick: the nozzles, the valves' time open, the
+    /// dead-man.
     pub fn plant_tick(&mut self, m: &PlantTick) -> Result<()> {
-        self.nozzles(m.stamp.tick, m.t_s, &m.nozzle_n)?;
+        let duty = match self.period_s {
+            Some(p) if p > 0.0 => m.valves_open_s / (8.0 * p),
+            _ => 0.0,
+        };
+        self.nozzles(m.stamp.tick, m.t_s, &m.nozzle_n, duty)?;
         let dead_man = f64::from(u8::from(m.fresh == 0));
         self.rec
             .log("plots/valves/dead_man", &Scalars::new([dead_man]))?;
@@ -437,7 +480,7 @@ impl Drawer {
     /// The estimator's output: each valid system's centre of mass, heading and 3-sigma
     /// ellipse, and its rates.
     pub fn estimate(&mut self, m: &Estimate) -> Result<()> {
-        self.at(m.stamp.tick, m.stamp.tick_ns as f64 * 1e-9);
+        self.at_tick(m.stamp.tick);
         for (s, sys) in SYSTEMS.iter().enumerate() {
             let path = format!("world/estimate/{sys}");
             if m.valid & (1 << s) == 0 {
@@ -480,8 +523,8 @@ impl Drawer {
     /// The PSD acquisition's bulbs: where it saw each, and the lost ones marked at their
     /// true place.
     pub fn bulbs(&mut self, m: &Bulbs) -> Result<()> {
-        self.at(m.stamp.tick, m.stamp.tick_ns as f64 * 1e-9);
-        let truth = self.true_bulbs();
+        self.at_tick(m.stamp.tick);
+        let truth = self.true_bulbs(m.stamp.tick);
         let mut seen = Vec::new();
         let mut lost = Vec::new();
         for (i, at) in truth.iter().enumerate() {
@@ -550,7 +593,7 @@ impl Drawer {
 
     /// The supervisor's status: its hold as a series, its changes of state as text.
     pub fn status(&mut self, m: &SupervisorStatus) -> Result<()> {
-        self.at(m.stamp.tick, m.stamp.tick_ns as f64 * 1e-9);
+        self.at_tick(m.stamp.tick);
         let hold = f64::from(u8::from(m.state == RunState::Holding as u8));
         self.rec.log("plots/hold", &Scalars::new([hold]))?;
         if self.last_state != Some((m.state, m.step)) {
@@ -577,10 +620,7 @@ impl Drawer {
     /// One process's timing record: its work per cycle and, for the plant, the tick's
     /// end to end (the wait from the tick's start to its valve command).
     pub fn timing(&mut self, process: &str, m: &TickRecord) -> Result<()> {
-        self.rec.set_time_sequence(TICK, m.tick as i64);
-        if let Some(p) = self.period_s {
-            self.rec.set_duration_secs(SIM_TIME, m.tick as f64 * p);
-        }
+        self.at_tick(m.tick);
         self.rec.log(
             format!("plots/latency/{process}_us"),
             &Scalars::new([m.compute_ns as f64 * 1e-3]),

@@ -39,7 +39,7 @@ struct Args {
     /// A run folder, its run.mcap, or a plan's folder. Absent: the live rig of --rig.
     source: Option<PathBuf>,
     /// Write a Rerun recording (.rrd) instead of sending to a viewer.
-    #[arg(long)]
+    #[arg(long, conflicts_with = "connect")]
     save: Option<PathBuf>,
     /// A running viewer's address (`rerun+http://127.0.0.1:9876/proxy`). Default: spawn
     /// a viewer (`rerun` on PATH).
@@ -68,6 +68,21 @@ fn bad(e: impl std::fmt::Display) -> Failure {
 
 fn failed(e: impl std::fmt::Display) -> Failure {
     Failure(1, format!("{e:#}"))
+}
+
+/// An error reading a record: bad input (exit 2), unless reading itself failed (an I/O
+/// error: exit 1).
+fn reading(e: anyhow::Error) -> Failure {
+    let io = e.chain().any(|c| {
+        c.downcast_ref::<std::io::Error>().is_some()
+            || c.downcast_ref::<float_processes::tools::mcap_in::ReadError>()
+                .is_some_and(|r| !r.is_bad_input())
+    });
+    if io {
+        failed(e)
+    } else {
+        bad(e)
+    }
 }
 
 /// Whether a viewer listens at `addr` (`rerun+http://HOST:PORT/proxy`): the SDK's client
@@ -155,11 +170,11 @@ fn run(args: &Args) -> Result<(), Failure> {
             let source = offline::classify(path).map_err(bad)?;
             let (drawn, what) = match source {
                 Source::Run(mcap) => {
-                    let (scene, mut reader) = offline::run_scene(&mcap).map_err(bad)?;
+                    let (scene, mut reader) = offline::run_scene(&mcap).map_err(reading)?;
                     let name = scene.name.clone();
                     let mut d = Drawer::new(stream(args, &name)?, scene).map_err(failed)?;
                     let drawn = offline::draw_run(&mut reader, &mut d, args.until, &mut progress)
-                        .map_err(bad)?;
+                        .map_err(reading)?;
                     finish(&d, args.save.is_some())?;
                     (drawn, format!("run {}", mcap.display()))
                 }
@@ -167,8 +182,8 @@ fn run(args: &Args) -> Result<(), Failure> {
                     let scene = offline::plan_scene(&dir, args.scenario.as_deref()).map_err(bad)?;
                     let name = scene.name.clone();
                     let mut d = Drawer::new(stream(args, &name)?, scene).map_err(failed)?;
-                    let drawn =
-                        offline::draw_plan(&dir, &mut d, args.until, &mut progress).map_err(bad)?;
+                    let drawn = offline::draw_plan(&dir, &mut d, args.until, &mut progress)
+                        .map_err(reading)?;
                     finish(&d, args.save.is_some())?;
                     (drawn, format!("plan {}", dir.display()))
                 }

@@ -197,7 +197,8 @@ pub fn draw_plan(
         // The nozzles' thrust at this time: the last row at or before it.
         let i = nozzles.partition_point(|n| n.0 <= t);
         if i > 0 {
-            d.nozzles(tick, t, &nozzles[i - 1].1)?;
+            let duty = d.ideal_duty(&nozzles[i - 1].1);
+            d.nozzles(tick, t, &nozzles[i - 1].1, duty)?;
         }
         group.clear();
         Ok(())

@@ -76,10 +76,16 @@ enum Cmd {
         /// No progress lines.
         #[arg(long)]
         quiet: bool,
-        /// Watch the run in the Rerun viewer: `--view` spawns one, `--view ADDR` sends to
-        /// a running one (`rerun+http://127.0.0.1:9876/proxy`). The view only reads the
-        /// rig's services; the run goes on if it (or the viewer) dies.
-        #[arg(long, num_args = 0..=1, default_missing_value = "spawn", value_name = "ADDR")]
+        /// Watch the run in the Rerun viewer: `--view` spawns one, `--view=ADDR` sends to
+        /// a running one (`--view=rerun+http://127.0.0.1:9876/proxy`). The view only reads
+        /// the rig's services; the run goes on if it (or the viewer) dies.
+        #[arg(
+            long,
+            num_args = 0..=1,
+            require_equals = true,
+            default_missing_value = "spawn",
+            value_name = "ADDR"
+        )]
         view: Option<String>,
     },
     /// The rig, a recorded run or a plan in the Rerun viewer (runs `float-view`):

@@ -57,7 +57,8 @@ impl ReadError {
 /// One item of a run's MCAP file, in file order.
 #[derive(Debug)]
 pub enum Item {
-    /// The scenario the run was recorded with (always the first item).
+    /// The scenario the run was recorded with: the first item, unless the file is
+    /// damaged before it ([`Item::Damage`]).
     Scenario(Box<Scenario>),
     /// One recorded sample.
     Message {

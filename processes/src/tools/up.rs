@@ -10,7 +10,8 @@
 //! then the estimator and the PSD acquisition, then the actuator (its last output: valves
 //! closed, joints held), the hardware boundary last, as the testbed's hardware stays on
 //! while the software stops. A dead child is noticed within 20 ms and named with how it
-//! died; its policy restarts it (with `--restarted`) or stops the run in that order.
+//! died; its policy restarts it (with `--restarted`), stops the run in that order, or,
+//! for an observer (`ignore`), is reported and the run goes on.
 //! Every child gets SIGTERM when `float up` dies (PR_SET_PDEATHSIG), so none outlives it.
 
 use std::path::{Path, PathBuf};
@@ -40,8 +41,8 @@ pub struct UpOptions {
     pub max_wall: Option<Duration>,
     /// Quiet: no progress lines.
     pub quiet: bool,
-    /// `--view`: the Rerun view joins the run as an observer (started before the
-    /// boundary, stopped first; its death does not stop the run).
+    /// `--view`: the Rerun view joins the run as an observer (started just before the
+    /// boundary, stopped first; its death does not stop the run: policy `ignore`).
     pub view: Option<crate::tools::view::ViewTarget>,
 }
 
@@ -354,6 +355,10 @@ impl Set<'_> {
                     .and_then(|p| p.child.try_wait().ok().flatten())
                 {
                     eprint!("{}", log_tail(&self.dir, &entry.name, 5));
+                    if entry.policy == Policy::Ignore {
+                        // Reported once by `check_children`; the start goes on.
+                        break;
+                    }
                     return Ok(Some(Outcome::Died(entry.name, describe(st))));
                 }
                 if t.elapsed() > Duration::from_secs(20) {
@@ -399,6 +404,12 @@ impl Set<'_> {
             let policy = p.entry.policy;
             eprintln!("float up: {name} died ({how}); the end of its log:");
             eprint!("{}", log_tail(&self.dir, &name, 5));
+            // An observer the run does not depend on, whatever it reported.
+            if policy == Policy::Ignore {
+                eprintln!("float up: the run goes on without {name} (policy \"ignore\")");
+                self.gone.push((name, how));
+                continue;
+            }
             // A process that reported its failure (the recorder's full disk, ...) would
             // fail again: the run stops, with its reason.
             let failed = p
@@ -409,11 +420,6 @@ impl Set<'_> {
                 .map(|h| wire::msg(&h.msg));
             if let Some(why) = failed {
                 return Ok(Some(Outcome::Died(name, format!("{how}; {why}"))));
-            }
-            if policy == Policy::Ignore {
-                eprintln!("float up: the run goes on without {name} (policy \"ignore\")");
-                self.gone.push((name, how));
-                continue;
             }
             if policy == Policy::Restart && self.restarts.len() < 10 {
                 self.restarts.push((name.clone(), how));
@@ -519,7 +525,8 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
                 view.name
             );
         }
-        // Before the boundary: it reads from the first tick on.
+        // Before the boundary, so that it joins early (it has no readiness to wait for:
+        // in lockstep it may miss the first ticks while it opens its readers).
         let at = list
             .iter()
             .position(|e| e.role == Role::Boundary)

@@ -14,15 +14,27 @@ pub const BINARY: &str = "float-view";
 pub const BUILD: &str = "cargo build --locked --manifest-path view/Cargo.toml \
                          --target-dir target/view";
 
-/// Where `float-view` is: beside `float`, in the view's own target folder beside
-/// `float`'s (`target/view/{release,debug}`, as [`BUILD`] and the tests build it), or
-/// on `PATH`.
+/// Where `float-view` is: `FLOAT_VIEW` if set, beside `float`, in the view's own target
+/// folder beside `float`'s (`target/view/<profile>`, as [`BUILD`] and the tests build
+/// it; `float`'s own profile first), or on `PATH`.
 pub fn binary() -> anyhow::Result<PathBuf> {
+    if let Some(p) = std::env::var_os("FLOAT_VIEW") {
+        let p = PathBuf::from(p);
+        if !p.is_file() {
+            anyhow::bail!("FLOAT_VIEW={}: no such file", p.display());
+        }
+        return Ok(p);
+    }
     let exe = std::env::current_exe()?;
     let dir = exe.parent().map(PathBuf::from).unwrap_or_default();
     let mut candidates = vec![dir.join(BINARY)];
     if let Some(target) = dir.parent() {
-        for profile in ["release", "debug"] {
+        let own = dir
+            .file_name()
+            .and_then(|n| n.to_str())
+            .unwrap_or("release");
+        let other = if own == "debug" { "release" } else { "debug" };
+        for profile in [own, other] {
             candidates.push(target.join("view").join(profile).join(BINARY));
         }
     }

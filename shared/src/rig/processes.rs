@@ -101,7 +101,8 @@ pub struct ProcessEntry {
     pub args: Vec<String>,
     /// What it is to the rig.
     pub role: Role,
-    /// What to do when it dies: `restart` or `stop` (the run, safely). Default `stop`.
+    /// What to do when it dies: `restart`, `stop` (the run, safely), or, for an observer
+    /// only, `ignore` (reported; the run goes on). Default `stop`.
     #[serde(default = "stop_policy")]
     pub policy: Policy,
     /// The health service (`float/<process>/health`, which the rig's own binaries
