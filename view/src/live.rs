@@ -31,7 +31,8 @@ pub struct Live {
     status: Sub<SupervisorStatus>,
     log: Sub<StepLog>,
     timing: Vec<Sub<TickRecord>>,
-    _node: RigNode,
+    node: RigNode,
+    domain: float_shared::rig::domain::Domain,
 }
 
 /// The rig file's scene, and the view's subscriptions in its domain.
@@ -51,7 +52,8 @@ pub fn open(rig: &std::path::Path) -> Result<(Scene, Live)> {
             .iter()
             .map(|p| node.reader(&topics::timing(p)))
             .collect::<Result<_, _>>()?,
-        _node: node,
+        node,
+        domain: cfg.ipc.clone(),
     };
     Ok((Scene::new(&sc), live))
 }
@@ -73,6 +75,26 @@ pub enum End {
 pub const FIRST_SAMPLE: Duration = Duration::from_secs(30);
 
 impl Live {
+    /// Leaves the domain: its ports and node closed, and, when it was the domain's last
+    /// node (the rig stopped first), iceoryx2's management segment of the domain removed,
+    /// as `float up` does when it ends.
+    pub fn close(self) {
+        let Live {
+            truth,
+            plant_tick,
+            state,
+            bulbs,
+            status,
+            log,
+            timing,
+            node,
+            domain,
+        } = self;
+        drop((truth, plant_tick, state, bulbs, status, log, timing));
+        drop(node);
+        float_shared::rig::transport::remove_domain_management(&domain);
+    }
+
     /// Draws what the rig publishes until a signal, the run's end (and a second after
     /// it, for the last samples), `idle` without a sample once samples came, or
     /// [`FIRST_SAMPLE`] without any.

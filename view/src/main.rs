@@ -212,9 +212,9 @@ fn run(args: &Args) -> Result<(), Failure> {
                 "float view: joined the rig of {} (scenario \"{name}\")",
                 args.rig.display()
             );
-            let (frames, end) = live
-                .run(&mut d, Duration::from_secs_f64(args.idle))
-                .map_err(failed)?;
+            let ran = live.run(&mut d, Duration::from_secs_f64(args.idle));
+            live.close();
+            let (frames, end) = ran.map_err(failed)?;
             finish(&d, args.save.is_some())?;
             eprintln!(
                 "float view: {frames} ticks drawn in {:.1} s; stopped: {end:?}",
