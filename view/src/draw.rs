@@ -110,10 +110,9 @@ pub struct Drawer {
     rec: RecordingStream,
     scene: Scene,
     trails: [Trail; 3],
-    /// The latest true pose of each body (indexed as `scene.bodies`).
-    poses: Vec<Option<Pose>>,
-    /// The true poses of the last [`HISTORY`] ticks: the samples of a tick that come
-    /// after later truths (a live batch, a run's file order) are drawn at their own.
+    /// The true pose of each body (indexed as `scene.bodies`) at each of the last
+    /// [`HISTORY`] ticks, the latest last: the samples of a tick that come after later
+    /// truths (a live batch, a run's file order) are drawn at their own.
     history: VecDeque<(u64, Vec<Option<Pose>>)>,
     /// The control period (s), once known: the simulated time of a timing record.
     period_s: Option<f64>,
@@ -125,12 +124,10 @@ impl Drawer {
     /// A drawer of `scene` into `rec`; logs the static parts (granite, series styles,
     /// the layout).
     pub fn new(rec: RecordingStream, scene: Scene) -> Result<Self> {
-        let n = scene.bodies.len();
         let d = Self {
             rec,
             scene,
             trails: Default::default(),
-            poses: vec![None; n],
             history: VecDeque::with_capacity(HISTORY),
             period_s: None,
             last_state: None,
@@ -295,13 +292,18 @@ impl Drawer {
             self.period_s = Some(t / tick as f64);
         }
         self.at(tick, t);
+        // A body a tick does not give keeps its last pose.
+        let mut poses = match self.history.back() {
+            Some((_, p)) => p.clone(),
+            None => vec![None; self.scene.bodies.len()],
+        };
         for (i, b) in bodies.iter().enumerate().take(self.scene.bodies.len()) {
             let name = &self.scene.bodies[i];
             let pose = Pose {
                 c: DVec2::new(b[2], b[3]),
                 theta: b[4],
             };
-            self.poses[i] = Some(pose);
+            poses[i] = Some(pose);
             if let Some(outline) = self.scene.outlines.get(name) {
                 self.rec.log(
                     format!("world/units/{name}"),
@@ -316,7 +318,7 @@ impl Drawer {
         if self.history.len() == HISTORY {
             self.history.pop_front();
         }
-        self.history.push_back((tick, self.poses.clone()));
+        self.history.push_back((tick, poses));
         // Slots move with their tables.
         let slots: Vec<([f32; 2], String)> = self
             .scene
@@ -410,10 +412,13 @@ impl Drawer {
     /// kept).
     fn pose(&self, body: &str, tick: u64) -> Option<Pose> {
         let i = self.scene.bodies.iter().position(|b| b == body)?;
-        match self.history.iter().rev().find(|(t, _)| *t == tick) {
-            Some((_, poses)) => poses[i],
-            None => self.poses[i],
-        }
+        let (_, poses) = self
+            .history
+            .iter()
+            .rev()
+            .find(|(t, _)| *t == tick)
+            .or(self.history.back())?;
+        poses[i]
     }
 
     /// The bulbs' true positions at `tick`, in the PSD frame's order.
