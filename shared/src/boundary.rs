@@ -51,31 +51,12 @@ impl Record {
     }
 }
 
-/// Marker for the plain-data wire types that may be written as bytes.
-///
-/// # Safety
-/// Implementors are `#[repr(C)]`, have no implicit padding and accept every bit pattern.
-unsafe trait Plain: Copy {}
-// SAFETY: repr(C) structs of integers and floats with explicit padding fields (pinned by
-// `wire::tests::payload_sizes_are_pinned`).
-unsafe impl Plain for PsdFrame {}
-// SAFETY: as above.
-unsafe impl Plain for EncoderFrame {}
-// SAFETY: as above.
-unsafe impl Plain for ValveCommand {}
-// SAFETY: as above.
-unsafe impl Plain for ServoCommand {}
+// The wire types are `bytemuck::Pod` (repr(C), no padding, any bit pattern: checked when
+// they compile), so they are written and read as their bytes.
+use bytemuck::{bytes_of, Pod};
 
-fn bytes_of<T: Plain>(v: &T) -> &[u8] {
-    // SAFETY: T is plain data without padding (see `Plain`).
-    unsafe { std::slice::from_raw_parts((v as *const T).cast::<u8>(), std::mem::size_of::<T>()) }
-}
-
-fn from_bytes<T: Plain>(b: &[u8]) -> Option<T> {
-    (b.len() == std::mem::size_of::<T>()).then(|| {
-        // SAFETY: the length matches and every bit pattern is a valid T (see `Plain`).
-        unsafe { std::ptr::read_unaligned(b.as_ptr().cast::<T>()) }
-    })
+fn from_bytes<T: Pod>(b: &[u8]) -> Option<T> {
+    bytemuck::try_pod_read_unaligned(b).ok()
 }
 
 /// Writes a boundary log.

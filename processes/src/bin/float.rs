@@ -87,6 +87,10 @@ enum Cmd {
             value_name = "ADDR"
         )]
         view: Option<String>,
+        /// A split rig's host (`[bridge.hosts]`): start only the processes placed on it
+        /// (`host = "NAME"`), in its iceoryx2 domain, with its bridge to the others.
+        #[arg(long, value_name = "NAME")]
+        host: Option<String>,
     },
     /// The rig, a recorded run or a plan in the Rerun viewer (runs `float-view`):
     /// `float view RUN_DIR|RUN.mcap|PLAN_DIR [--save FILE.rrd | --connect ADDR]`, or
@@ -281,7 +285,8 @@ fn main() -> ExitCode {
             max_wall,
             quiet,
             view,
-        } => cmd_up(&rig, check, out, max_wall, quiet, view),
+            host,
+        } => cmd_up(&rig, check, out, max_wall, quiet, view, host),
         Cmd::View { args } => return cmd_view(&args),
         Cmd::Bench {
             rig,
@@ -495,6 +500,7 @@ fn cmd_up(
     max_wall: Option<f64>,
     quiet: bool,
     view: Option<String>,
+    host: Option<String>,
 ) -> Result<(), Failure> {
     use float_processes::tools::view::{self as view_tool, ViewTarget};
     let view = match view.as_deref() {
@@ -513,22 +519,27 @@ fn cmd_up(
         view_tool::binary().map_err(|e| bad_input(format!("--view: {e:#}")))?;
     }
     if check {
-        let (cfg, sc) = float_processes::tools::up::check(rig).map_err(bad_input)?;
+        let (cfg, sc) =
+            float_processes::tools::up::check_on(rig, host.as_deref()).map_err(bad_input)?;
         if let Some(o) = &out {
             folder::check(o, Kind::Run).map_err(folder_failure)?;
         }
         say!(
-            "{}: ok (scenario \"{}\", {} steps, clock {:?}, {} Hz, domain {})",
+            "{}: ok (scenario \"{}\", {} steps, clock {:?}, {} Hz, domain {}{})",
             rig.display(),
             sc.name,
             sc.steps.len(),
             cfg.clock,
             cfg.control_rate_hz,
-            cfg.domain
+            cfg.domain,
+            cfg.host
+                .as_ref()
+                .map(|h| format!(", host {h}: {} processes", cfg.processes_here().len()))
+                .unwrap_or_default()
         );
         return Ok(());
     }
-    float_processes::tools::up::check(rig).map_err(bad_input)?;
+    float_processes::tools::up::check_on(rig, host.as_deref()).map_err(bad_input)?;
     if let Some(o) = &out {
         folder::check(o, Kind::Run).map_err(folder_failure)?;
     }
@@ -538,6 +549,7 @@ fn cmd_up(
         max_wall: max_wall.map(std::time::Duration::from_secs_f64),
         quiet,
         view,
+        host,
         ..Default::default()
     };
     let (dir, outcome) =

@@ -44,6 +44,9 @@ pub struct UpOptions {
     /// `--view`: the Rerun view joins the run as an observer (started just before the
     /// boundary, stopped first; its death does not stop the run: policy `ignore`).
     pub view: Option<crate::tools::view::ViewTarget>,
+    /// `--host NAME`: a split rig's host (`[bridge.hosts]`): start only the processes
+    /// placed on it, in its iceoryx2 domain.
+    pub host: Option<String>,
 }
 
 impl Default for UpOptions {
@@ -54,6 +57,7 @@ impl Default for UpOptions {
             max_wall: None,
             quiet: false,
             view: None,
+            host: None,
         }
     }
 }
@@ -140,6 +144,13 @@ fn spawn(
     if restarted {
         cmd.arg("--restarted");
     }
+    // The host it runs on (a split rig's: the rig's own processes take its domain) and
+    // its name in the list (a bridge publishes its health under it).
+    match &rig.host {
+        Some(h) => cmd.env("FLOAT_HOST", h),
+        None => cmd.env_remove("FLOAT_HOST"),
+    };
+    cmd.env("FLOAT_PROCESS", &entry.name);
     let child = cmd
         .stdin(Stdio::null())
         .stdout(log)
@@ -217,12 +228,21 @@ pub enum CheckError {
 /// scenario files, the calibration or replay log, and the scenario's whole plan (as
 /// `float plan` runs it), so what cannot run is refused before any process starts.
 pub fn check(rig_path: &Path) -> Result<(RigConfig, Scenario), CheckError> {
+    check_on(rig_path, None)
+}
+
+/// [`check`] for the processes of `host` of a split rig (`None`: the whole rig on this
+/// host): the rig seen from there ([`RigConfig::on_host`]).
+pub fn check_on(rig_path: &Path, host: Option<&str>) -> Result<(RigConfig, Scenario), CheckError> {
     let file = rig_path.display().to_string();
     let other = |msg: String| CheckError::Other {
         file: file.clone(),
         msg,
     };
-    let rig = RigConfig::from_file(rig_path)?;
+    let mut rig = RigConfig::from_file(rig_path)?;
+    if let Some(h) = host {
+        rig.on_host(h).map_err(|m| other(format!("--host: {m}")))?;
+    }
     let sc_path = rig.resolve(&rig.scenario);
     let sc = Scenario::from_file(&sc_path)?;
     let cal = rig.resolve(&rig.psd.calibration);
@@ -234,7 +254,11 @@ pub fn check(rig_path: &Path) -> Result<(RigConfig, Scenario), CheckError> {
         float_shared::boundary::read(&p)
             .map_err(|e| other(format!("boundary.log: {}: {e}", p.display())))?;
     }
+    let here = rig.processes_here();
     for (i, e) in rig.process_list().iter().enumerate() {
+        if !here.contains(e) {
+            continue;
+        }
         program(e, &rig).map_err(|e| {
             other(if rig.process.is_empty() {
                 e.to_string()
@@ -361,11 +385,17 @@ impl Set<'_> {
                     }
                     return Ok(Some(Outcome::Died(entry.name, describe(st))));
                 }
-                if t.elapsed() > Duration::from_secs(20) {
+                // A bridge waits for the other hosts' bridges to join.
+                let limit = match (&self.rig.bridge, entry.role) {
+                    (Some(b), Role::Bridge) => Duration::from_secs_f64(b.join_timeout_s + 5.0),
+                    _ => Duration::from_secs(20),
+                };
+                if t.elapsed() > limit {
                     bail!(
-                        "{} did not report ready on {} within 20 s (see {}/{}.log)",
+                        "{} did not report ready on {} within {} s (see {}/{}.log)",
                         entry.name,
                         entry.ready,
+                        limit.as_secs(),
                         self.dir.display(),
                         entry.name
                     );
@@ -484,7 +514,7 @@ impl Set<'_> {
 
 /// Runs the process set of `rig_path`; returns the run folder and the outcome.
 pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome)> {
-    let (rig, sc) = check(rig_path)?;
+    let (rig, sc) = check_on(rig_path, opts.host.as_deref())?;
     let rig_abs = std::fs::canonicalize(rig_path)?;
     let cleaned = transport::clean_dead_nodes(&rig.ipc)?;
     let alive = transport::alive_nodes(&rig.ipc)?;
@@ -516,7 +546,7 @@ pub fn up(rig_path: &Path, opts: &UpOptions) -> anyhow::Result<(PathBuf, Outcome
         }
     ));
     let node = RigNode::new(&rig.ipc, "float-up")?;
-    let mut list = rig.process_list();
+    let mut list = rig.processes_here();
     if let Some(target) = &opts.view {
         let view = crate::tools::view::observer(target)?;
         if list.iter().any(|e| e.name == view.name) {

@@ -78,5 +78,6 @@ pub fn observer(target: &ViewTarget) -> anyhow::Result<ProcessEntry> {
         ready: String::new(),
         after: Vec::new(),
         stop: None,
+        host: String::new(),
     })
 }

@@ -964,6 +964,14 @@ pub struct RigConfig {
     /// The recorder's settings.
     #[serde(default)]
     pub recorder: RecorderConfig,
+    /// A rig split over hosts (`[bridge]`): the hosts, the services between them and
+    /// their links. Default none: one host.
+    #[serde(default)]
+    pub bridge: Option<super::bridge::BridgeConfig>,
+    /// The host of `[bridge.hosts]` this process runs on ([`RigConfig::on_host`]); `None`:
+    /// the whole rig on one host (a split rig's bridges left out).
+    #[serde(skip)]
+    pub host: Option<String>,
     /// Wait strategy, CPU placement, per-tick timing records.
     #[serde(default)]
     pub timing: TimingConfig,
@@ -1043,7 +1051,8 @@ impl RigConfig {
     }
 
     /// What `float up` starts: the `[[process]]` list, or the default set for the
-    /// `[boundary]` source with the `[processes]` policies.
+    /// `[boundary]` source with the `[processes]` policies. Every host's: see
+    /// [`RigConfig::processes_here`].
     pub fn process_list(&self) -> Vec<ProcessEntry> {
         if self.process.is_empty() {
             processes::default_list(&self.boundary, &self.processes)
@@ -1052,8 +1061,60 @@ impl RigConfig {
         }
     }
 
+    /// What `float up` starts on this host: the processes placed on [`RigConfig::host`],
+    /// or, on one host, the whole list without the bridges.
+    pub fn processes_here(&self) -> Vec<ProcessEntry> {
+        let mut list = self.process_list();
+        match &self.host {
+            Some(h) => list.retain(|p| &p.host == h),
+            None => list.retain(|p| p.role != Role::Bridge),
+        }
+        list
+    }
+
+    /// Makes this the rig as seen from `host` of `[bridge.hosts]`: its iceoryx2 domain
+    /// (the host's `domain`, else the rig's) and [`RigConfig::host`].
+    pub fn on_host(&mut self, host: &str) -> Result<(), String> {
+        let Some(b) = &self.bridge else {
+            return Err(format!(
+                "host {host:?}: the rig has no [bridge] section (it runs on one host)"
+            ));
+        };
+        let Some(h) = b.hosts.get(host) else {
+            return Err(format!(
+                "host {host:?} is not a host of [bridge.hosts] ({:?})",
+                b.hosts.keys().collect::<Vec<_>>()
+            ));
+        };
+        if let Some(d) = &h.domain {
+            self.ipc = Domain::new(self.ipc.config().clone(), d)
+                .map_err(|e| format!("bridge.hosts.{host}.domain: {e}"))?;
+            self.domain = d.clone();
+        }
+        self.host = Some(host.to_string());
+        Ok(())
+    }
+
     /// The problems of an explicit `[[process]]` list, with the rig's other sections.
     fn validate_process_list(&self, out: &mut Vec<String>) {
+        match &self.bridge {
+            Some(_) if self.process.is_empty() => out.push(
+                "bridge: a split rig needs a [[process]] list that places each process on a \
+                 host"
+                    .into(),
+            ),
+            Some(b) => b.validate(&self.process, &self.base_dir, out),
+            None => {
+                for (i, p) in self.process.iter().enumerate() {
+                    if !p.host.is_empty() || p.role == Role::Bridge {
+                        out.push(format!(
+                            "process[{i}].{}: needs a [bridge] section (the rig runs on one host)",
+                            if p.host.is_empty() { "role" } else { "host" }
+                        ));
+                    }
+                }
+            }
+        }
         if self.process.is_empty() {
             return;
         }

@@ -5,6 +5,7 @@
 //!
 //! The physics modules of this crate never import anything from here.
 
+pub mod bridge;
 pub mod campaign;
 pub mod config;
 pub mod domain;

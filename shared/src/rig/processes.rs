@@ -29,6 +29,9 @@ pub enum Role {
     Boundary,
     /// Off the control path: reads services, commands nothing (a viewer, a logger).
     Observer,
+    /// Carries the services of `[bridge]` between this host's iceoryx2 domain and the
+    /// other hosts (zenoh): one per host of a split rig.
+    Bridge,
 }
 
 impl Role {
@@ -42,13 +45,16 @@ impl Role {
             Role::Actuator => "actuator",
             Role::Boundary => "boundary",
             Role::Observer => "observer",
+            Role::Bridge => "bridge",
         }
     }
 
     /// The stop rank of the role, lower first: observers, then the supervisor (its last
     /// command ends the stream: the actuator holds safe), sensing, the actuator (its last
     /// output: valves closed, joints held), the hardware (which stays on while the
-    /// software stops), and the recorder last (it records everything before).
+    /// software stops), the bridge (it carries the actuator's last output and the
+    /// hardware's last frames to the other host), and the recorder last (it records
+    /// everything before).
     pub fn default_stop(self) -> u32 {
         match self {
             Role::Observer => 0,
@@ -57,7 +63,8 @@ impl Role {
             Role::Psd => 3,
             Role::Actuator => 4,
             Role::Boundary => 5,
-            Role::Recorder => 6,
+            Role::Bridge => 6,
+            Role::Recorder => 7,
         }
     }
 
@@ -117,6 +124,10 @@ pub struct ProcessEntry {
     /// ([`Role::default_stop`]).
     #[serde(default)]
     pub stop: Option<u32>,
+    /// The host it runs on, a host of `[bridge.hosts]` (`float up --host NAME` starts
+    /// the processes of host NAME); empty (default) in a rig without `[bridge]`.
+    #[serde(default)]
+    pub host: String,
 }
 
 impl ProcessEntry {
@@ -136,6 +147,7 @@ impl ProcessEntry {
             },
             after: Vec::new(),
             stop: None,
+            host: String::new(),
         }
     }
 
@@ -145,10 +157,12 @@ impl ProcessEntry {
     }
 
     /// The name of the health service it publishes (`float/<that>/health`) when it is one
-    /// of the rig's own binaries (a bare name, found beside `float`); `None` for any other
-    /// program, a path such as `./drivers/plant` included.
-    pub fn health_name(&self) -> Option<&'static str> {
+    /// of the rig's own binaries (a bare name, found beside `float`; a bridge publishes
+    /// under its process name); `None` for any other program, a path such as
+    /// `./drivers/plant` included.
+    pub fn health_name(&self) -> Option<&str> {
         Some(match self.command.as_str() {
+            "bridge" => &self.name,
             "recorder" => "recorder",
             "psd" => "psd",
             "estimator" => "estimator",
@@ -341,14 +355,16 @@ fn ready_before(list: &[ProcessEntry], order: &[usize], out: &mut Vec<String>) {
 /// hardware gets its closed valves and held joints), the boundary before the recorder
 /// (which records everything); a `stop` rank that inverts this is refused.
 fn safe_stop_order(list: &[ProcessEntry], out: &mut Vec<String>) {
-    let chain = [
-        Role::Supervisor,
-        Role::Actuator,
-        Role::Boundary,
-        Role::Recorder,
+    // A bridge carries the actuator's last output and the hardware's last frames across.
+    let pairs = [
+        (Role::Supervisor, Role::Actuator),
+        (Role::Actuator, Role::Boundary),
+        (Role::Boundary, Role::Recorder),
+        (Role::Actuator, Role::Bridge),
+        (Role::Boundary, Role::Bridge),
+        (Role::Bridge, Role::Recorder),
     ];
-    for w in chain.windows(2) {
-        let (early, late) = (w[0], w[1]);
+    for (early, late) in pairs {
         for (i, a) in list.iter().enumerate().filter(|(_, p)| p.role == early) {
             for (j, b) in list.iter().enumerate().filter(|(_, p)| p.role == late) {
                 if a.stop_rank() >= b.stop_rank() {

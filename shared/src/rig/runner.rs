@@ -52,6 +52,10 @@ pub struct ProcessArgs<X: Args> {
     /// Started again by `float up` after it died: pick the run up where it is.
     #[arg(long)]
     pub restarted: bool,
+    /// The host of a split rig (`[bridge.hosts]`) it runs on, whose iceoryx2 domain it
+    /// joins; `float up --host NAME` sets `FLOAT_HOST` for its processes.
+    #[arg(long, env = "FLOAT_HOST")]
+    pub host: Option<String>,
     /// The process's own flags.
     #[command(flatten)]
     pub extra: X,
@@ -167,7 +171,14 @@ impl<X: Args> Process<X> {
     /// of the pipeline), the node `name`, its health (starting) and its tick log.
     pub fn start(name: &'static str, placed_as: &str) -> Result<Self, StartError> {
         let args = ProcessArgs::<X>::parse();
-        let rig = RigConfig::from_file(&args.rig)?;
+        let mut rig = RigConfig::from_file(&args.rig)?;
+        if let Some(h) = &args.host {
+            rig.on_host(h)
+                .map_err(|m| crate::rig::config::ConfigError::Invalid {
+                    file: args.rig.display().to_string(),
+                    problems: vec![format!("--host: {m}")],
+                })?;
+        }
         let scenario = Scenario::from_file(&rig.resolve(&rig.scenario))?;
         let timing = &rig.timing;
         if let Some(c) = timing.cpu_of(placed_as)? {

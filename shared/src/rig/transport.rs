@@ -161,6 +161,16 @@ impl RigNode {
             .map_err(|e| err(format!("open service {service}"), e))
     }
 
+    /// A listener on `service`'s wake-up (`<service>.ready`), for a process that waits on
+    /// several services at once (an iceoryx2 `WaitSet` over their listeners, the bridge),
+    /// reading each with a [`RigNode::reader`].
+    pub fn ready_listener(&self, service: &str) -> Result<Listener<ipc::Service>, IpcError> {
+        self.events(service)?
+            .listener_builder()
+            .create()
+            .map_err(|e| err(format!("listener on {service}"), e))
+    }
+
     /// A publisher on `topic` that wakes its subscribers.
     pub fn publisher<T: Payload>(&self, topic: &Topic<T>) -> Result<Pub<T>, IpcError> {
         let service = topic.name();

@@ -13,6 +13,7 @@ use super::*;
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[type_name("float::PsdFrame::v1")]
+#[derive(bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct PsdFrame {
     /// Tick stamp.
@@ -32,6 +33,7 @@ pub struct PsdFrame {
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[type_name("float::EncoderFrame::v1")]
+#[derive(bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct EncoderFrame {
     /// Tick stamp.
@@ -55,6 +57,7 @@ pub struct EncoderFrame {
     Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[type_name("float::ValveCommand::v1")]
+#[derive(bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct ValveCommand {
     /// Stamp of the tick this command answers.
@@ -76,6 +79,7 @@ pub struct ValveCommand {
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[type_name("float::ServoCommand::v1")]
+#[derive(bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct ServoCommand {
     /// Stamp of the tick this command answers.

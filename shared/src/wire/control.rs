@@ -12,6 +12,7 @@ use super::*;
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[type_name("float::Bulbs::v1")]
+#[derive(bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct Bulbs {
     /// Stamp of the PSD frame.
@@ -32,6 +33,7 @@ pub struct Bulbs {
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[type_name("float::Estimate::v2")]
+#[derive(bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct Estimate {
     /// Stamp of the newest input.
@@ -63,6 +65,7 @@ pub struct Estimate {
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[type_name("float::SupervisorCommand::v1")]
+#[derive(bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct SupervisorCommand {
     /// Stamp of the estimate this answers.
@@ -106,6 +109,7 @@ wire_code!(
 /// The supervisor's state on [`services::SUPERVISOR`].
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema)]
 #[type_name("float::SupervisorStatus::v2")]
+#[derive(bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct SupervisorStatus {
     /// Stamp of the estimate the supervisor last acted on.
@@ -186,6 +190,7 @@ impl SupervisorStatus {
 /// Health of one process on `float/<process>/health`.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema)]
 #[type_name("float::Health::v1")]
+#[derive(bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct Health {
     /// Stamp of the last input handled.
@@ -259,6 +264,7 @@ wire_code!(
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[type_name("float::Membership::v1")]
+#[derive(bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct Membership {
     /// Stamp of the estimate the supervisor last acted on.

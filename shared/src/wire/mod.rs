@@ -329,6 +329,7 @@ pub mod valid {
     schemars::JsonSchema,
 )]
 #[type_name("float::Stamp::v1")]
+#[derive(bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct Stamp {
     /// Sequence number of the hardware tick (starts at 0, +1 per tick).

@@ -16,6 +16,7 @@ pub type TruthBody = [f64; 8];
 /// The plant's ground truth on [`services::TRUTH`]: every body as in `bodies.csv`.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema)]
 #[type_name("float::Truth::v2")]
+#[derive(bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct Truth {
     /// Tick stamp.
@@ -58,6 +59,7 @@ impl Default for Truth {
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[type_name("float::PlantTick::v1")]
+#[derive(bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct PlantTick {
     /// The stamp of the tick integrated (as its frames').
@@ -126,6 +128,7 @@ pub const NO_INDEX: u32 = u32::MAX;
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[type_name("float::PlantEvent::v1")]
+#[derive(bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct PlantEventMsg {
     /// The stamp of the tick it happened in.
@@ -167,6 +170,7 @@ impl PlantEventMsg {
 /// end, an impulsive event, a hold, a re-plan; a row of `events.csv`.
 #[derive(Debug, Clone, Copy, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema)]
 #[type_name("float::StepLog::v1")]
+#[derive(bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct StepLog {
     /// Stamp of the estimate the supervisor acted on.
@@ -226,6 +230,7 @@ impl Default for StepLog {
     Debug, Clone, Copy, Default, PartialEq, Eq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[type_name("float::TickRecord::v2")]
+#[derive(bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 // A first-version record (in an older `run.mcap`) reads with the new fields 0.
 #[serde(default)]
@@ -264,6 +269,7 @@ pub struct TickRecord {
     Debug, Clone, Copy, Default, PartialEq, ZeroCopySend, Serialize, Deserialize, JsonSchema,
 )]
 #[type_name("float::RecorderProgress::v1")]
+#[derive(bytemuck::Pod, bytemuck::Zeroable)]
 #[repr(C)]
 pub struct RecorderProgress {
     /// When it was published (`tick` = the plant ticks recorded whole).
