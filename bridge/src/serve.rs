@@ -185,7 +185,7 @@ fn receive_loop(
     let refuse = |p: &mut Process, why: String| {
         p.health.rejected += 1;
         let n = p.health.rejected;
-        if n <= LOGGED_REFUSALS || n % 1000 == 0 {
+        if n <= LOGGED_REFUSALS || n.is_multiple_of(1000) {
             eprintln!("bridge: refused (#{n}): {why}");
         }
     };

@@ -481,3 +481,86 @@ impl BridgeConfig {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn endpoints_parse_or_say_why_not() {
+        assert_eq!(
+            parse_endpoint("tcp/10.0.0.1:7447"),
+            Ok(("tcp", "10.0.0.1", 7447))
+        );
+        assert_eq!(parse_endpoint("tls/[::1]:1"), Ok(("tls", "[::1]", 1)));
+        assert_eq!(
+            parse_endpoint("tcp/robot-pc.lab:7447"),
+            Ok(("tcp", "robot-pc.lab", 7447))
+        );
+        for (bad, why) in [
+            ("10.0.0.1:7447", "not PROTOCOL/ADDRESS:PORT"),
+            ("udp/10.0.0.1:7447", "protocol \"udp\""),
+            ("tcp/10.0.0.1", "no :PORT"),
+            ("tcp/10.0.0.1:0", "port \"0\""),
+            ("tcp/10.0.0.1:99999", "port \"99999\""),
+            ("tcp/10.0.0.300:7447", "is not an address"),
+            ("tcp/:7447", "is not an address"),
+        ] {
+            let e = parse_endpoint(bad).unwrap_err();
+            assert!(e.contains(why), "{bad}: {e}");
+        }
+    }
+
+    #[test]
+    fn a_service_goes_from_its_publishers_host_under_the_rigs_key() {
+        let entry = |name: &str, command: &str, role: Role, host: &str| ProcessEntry {
+            name: name.into(),
+            command: command.into(),
+            args: Vec::new(),
+            role,
+            policy: crate::rig::Policy::Stop,
+            ready: String::new(),
+            after: Vec::new(),
+            stop: None,
+            host: host.into(),
+        };
+        let list = vec![
+            entry("actuator", "actuator", Role::Actuator, "pc"),
+            entry("plant", "plant", Role::Boundary, "robot"),
+            entry("b1", "bridge", Role::Bridge, "pc"),
+        ];
+        let cfg = BridgeConfig {
+            key_prefix: "lab/rig2".into(),
+            link_timeout_ms: 500.0,
+            join_timeout_s: 60.0,
+            hosts: BTreeMap::new(),
+            services: vec![
+                BridgedService::Name(s::HW_VALVES.into()),
+                BridgedService::Name(s::HW_PSD.into()),
+                BridgedService::Name("float/plant/health".into()),
+                BridgedService::Name("float/b1/health".into()),
+            ],
+            tls: None,
+        };
+        let r = cfg.routes(&list);
+        let got: Vec<(&str, &str)> = r
+            .iter()
+            .map(|r| (r.key.as_str(), r.from.as_str()))
+            .collect();
+        assert_eq!(
+            got,
+            [
+                ("lab/rig2/hw/valves", "pc"),
+                ("lab/rig2/hw/psd", "robot"),
+                ("lab/rig2/plant/health", "robot"),
+                ("lab/rig2/b1/health", "pc"),
+            ]
+        );
+        assert_eq!(publishers("float/hw/nozzles", &list), None);
+        assert_eq!(
+            publishers(s::BULBS, &list),
+            None,
+            "no PSD process in the list"
+        );
+    }
+}
