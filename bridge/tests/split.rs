@@ -592,3 +592,151 @@ fn a_bad_split_rig_is_refused_by_check_naming_the_field() {
         "{err}"
     );
 }
+
+/// A CA and a certificate per host (common name = the host's name), made with openssl
+/// in `dir`.
+fn certificates(dir: &Path) {
+    let run = |args: &[&str]| {
+        let out = Command::new("openssl")
+            .args(args)
+            .current_dir(dir)
+            .output()
+            .expect("openssl (install it)");
+        assert!(
+            out.status.success(),
+            "openssl {args:?}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    };
+    run(&[
+        "req",
+        "-x509",
+        "-newkey",
+        "rsa:2048",
+        "-nodes",
+        "-keyout",
+        "ca.key",
+        "-out",
+        "ca.pem",
+        "-days",
+        "2",
+        "-subj",
+        "/CN=float-test-ca",
+    ]);
+    for h in ["host", "robot"] {
+        let ext = dir.join(format!("{h}.ext"));
+        std::fs::write(
+            &ext,
+            format!(
+                "subjectAltName=DNS:{h}\nbasicConstraints=CA:FALSE\n\
+                 keyUsage=digitalSignature,keyEncipherment\n\
+                 extendedKeyUsage=serverAuth,clientAuth\n"
+            ),
+        )
+        .unwrap();
+        let (key, csr, pem) = (format!("{h}.key"), format!("{h}.csr"), format!("{h}.pem"));
+        run(&[
+            "req",
+            "-newkey",
+            "rsa:2048",
+            "-nodes",
+            "-keyout",
+            &key,
+            "-out",
+            &csr,
+            "-subj",
+            &format!("/CN={h}"),
+        ]);
+        run(&[
+            "x509",
+            "-req",
+            "-in",
+            &csr,
+            "-CA",
+            "ca.pem",
+            "-CAkey",
+            "ca.key",
+            "-CAcreateserial",
+            "-out",
+            &pem,
+            "-days",
+            "2",
+            "-extfile",
+            ext.to_str().unwrap(),
+        ]);
+    }
+}
+
+#[test]
+fn over_tls_the_bridges_link_and_a_peer_without_a_certificate_cannot_join() {
+    if !netns_allowed() {
+        return;
+    }
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let net = Net::new(3);
+    let split = Split::new("tls", &net, "lockstep", false, "");
+    certificates(&split.dir);
+    let text = std::fs::read_to_string(&split.rig).unwrap();
+    let text = text.replace("tcp/", "tls/").replace(
+        "[bridge.hosts.host]\n",
+        "[bridge.tls]\nca = \"ca.pem\"\n\n[bridge.hosts.host]\ncert = \"host.pem\"\nkey = \"host.key\"\n",
+    );
+    let text = text.replace(
+        "[bridge.hosts.robot]\n",
+        "[bridge.hosts.robot]\ncert = \"robot.pem\"\nkey = \"robot.key\"\n",
+    );
+    std::fs::write(&split.rig, text).unwrap();
+    // The host first: its bridge waits for the robot's. Meanwhile a peer with no
+    // certificate tries the host's TLS endpoint.
+    let mut host = split.spawn(Some(&net), Some("host"), "host", "24");
+    std::thread::sleep(Duration::from_millis(1000));
+    let probe = net
+        .cmd(0, &bin("bridge-probe"))
+        .args(["put", "--connect", &format!("tls/{}:7447", net.addr[0])])
+        .args(["--key", "float/hw/valves", "--seconds", "2"])
+        .output()
+        .expect("run bridge-probe");
+    let mut robot = split.spawn(Some(&net), Some("robot"), "robot", "14");
+    wait(&mut host, Duration::from_secs(60));
+    wait(&mut robot, Duration::from_secs(60));
+    split.assert_clean();
+    let (hb, rb) = (
+        split.log("host", "host-bridge"),
+        split.log("robot", "robot-bridge"),
+    );
+    assert!(hb.contains("joined {\"robot\"}"), "{hb}");
+    assert!(rb.contains("joined {\"host\"}"), "{rb}");
+    // The lockstep run went on over the TLS link until the time limit. (Not as fast as
+    // over TCP: zenoh 1.10's TLS link drops and comes back about 0.1 s after it is made
+    // and every 10 s or so after ("TX task failed: handshake not complete"), and in
+    // lockstep a sample lost then holds a tick for the lockstep timeout.)
+    let s = summary(&split.dir.join("host"));
+    assert_eq!(
+        s["outcome"].as_str(),
+        Some("timed_out"),
+        "{}",
+        split.out("host")
+    );
+    let ticks = std::fs::read_to_string(split.dir.join("host").join("actuation.csv"))
+        .unwrap()
+        .lines()
+        .count();
+    assert!(ticks > 50, "only {ticks} ticks crossed the TLS link");
+    // The peer without a certificate never got a session.
+    let said = String::from_utf8_lossy(&probe.stderr);
+    assert!(
+        !probe.status.success() && said.contains("no peer"),
+        "{said}"
+    );
+    assert!(
+        hb.contains("UnknownCA"),
+        "the refused handshake is not in the log: {hb}"
+    );
+    let drops = hb.matches("link to \"robot\" down").count();
+    println!(
+        "split rig over mutual TLS: {ticks} lockstep ticks crossed in 14 s (the link dropped \
+         and came back {drops} times); a peer without a \
+         certificate: {}",
+        said.trim()
+    );
+}

@@ -35,9 +35,14 @@ pub struct Live {
     domain: float_shared::rig::domain::Domain,
 }
 
-/// The rig file's scene, and the view's subscriptions in its domain.
+/// The rig file's scene, and the view's subscriptions in its domain (a split rig's
+/// host's, `FLOAT_HOST`, as `float up --host` sets it for its processes).
 pub fn open(rig: &std::path::Path) -> Result<(Scene, Live)> {
-    let cfg = RigConfig::from_file(rig).with_context(|| format!("{}", rig.display()))?;
+    let mut cfg = RigConfig::from_file(rig).with_context(|| format!("{}", rig.display()))?;
+    if let Some(host) = std::env::var("FLOAT_HOST").ok().filter(|h| !h.is_empty()) {
+        cfg.on_host(&host)
+            .map_err(|m| anyhow::anyhow!("{}: FLOAT_HOST: {m}", rig.display()))?;
+    }
     let sc = Scenario::from_file(&cfg.resolve(&cfg.scenario))?;
     let name = format!("view-{}", std::process::id());
     let node = RigNode::new(&cfg.ipc, &name)?;
