@@ -145,7 +145,7 @@ pub fn session_config(
     }
     let c = json!({
         "id": zid(cfg, host),
-        "mode": "peer",
+        "mode": h.mode.name(),
         // Given even when empty: a peer without listen endpoints would listen on every
         // interface.
         "listen": { "endpoints": h.listen },

@@ -398,6 +398,13 @@ fn a_cut_link_closes_the_valves_within_two_periods_the_supervisor_holds_and_the_
         "\n[[process]]\nname = \"robot-recorder\"\ncommand = \"recorder\"\nrole = \"observer\"\n\
          ready = \"float/recorder/health\"\nhost = \"robot\"\nafter = [\"robot-bridge\"]\n",
     );
+    // The robot's bridge a zenoh client here (it connects only), the host's a peer.
+    let text = std::fs::read_to_string(&split.rig).unwrap();
+    let text = text.replace(
+        "[bridge.hosts.robot]\n",
+        "[bridge.hosts.robot]\nmode = \"client\"\n",
+    );
+    std::fs::write(&split.rig, text).unwrap();
     let mut host = split.spawn(Some(&net), Some("host"), "host", "14");
     std::thread::sleep(Duration::from_millis(500));
     let mut robot = split.spawn(Some(&net), Some("robot"), "robot", "14");
@@ -484,7 +491,8 @@ fn a_cut_link_closes_the_valves_within_two_periods_the_supervisor_holds_and_the_
     assert!(bridge.contains("link to \"host\" down"), "{bridge}");
     assert!(bridge.contains("link to \"host\" up"), "{bridge}");
     println!(
-        "link cut at plant tick {first_stale} for 1 s (realtime, 2 namespaces): safe command \
+        "link cut at plant tick {first_stale} for 1 s (realtime, 2 namespaces, the robot a \
+         zenoh client): safe command \
          at tick {}, valves closed and joints held from tick {}; resumed at tick {resumed} \
          ({} ticks after the cut); {} of {outside} ticks outside it without their command",
         last_fresh + 2,

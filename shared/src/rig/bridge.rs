@@ -55,10 +55,34 @@ fn d_join_timeout() -> f64 {
     60.0
 }
 
+/// How a host's bridge takes part in zenoh.
+#[derive(Debug, Clone, Copy, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "lowercase")]
+pub enum ZenohMode {
+    /// A peer: listens and connects as its endpoints say (the default).
+    #[default]
+    Peer,
+    /// A client: only connects (to the other host's bridge, or to a zenoh router).
+    Client,
+}
+
+impl ZenohMode {
+    /// zenoh's name of the mode.
+    pub fn name(self) -> &'static str {
+        match self {
+            ZenohMode::Peer => "peer",
+            ZenohMode::Client => "client",
+        }
+    }
+}
+
 /// `[bridge.hosts.<name>]`: one host of the rig.
 #[derive(Debug, Clone, Default, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct BridgeHost {
+    /// zenoh mode of its bridge: `peer` (default) or `client`.
+    #[serde(default)]
+    pub mode: ZenohMode,
     /// zenoh endpoints its bridge listens on (`tcp/10.0.0.1:7447`): only these
     /// interfaces.
     #[serde(default)]
@@ -410,6 +434,12 @@ impl BridgeConfig {
 
     fn validate_links(&self, base: &Path, out: &mut Vec<String>) {
         for (h, host) in &self.hosts {
+            if host.mode == ZenohMode::Client && !host.listen.is_empty() {
+                out.push(format!(
+                    "bridge.hosts.{h}.listen: a client listens on nothing (mode = \"client\"); \
+                     give connect only"
+                ));
+            }
             if host.listen.is_empty() && host.connect.is_empty() {
                 out.push(format!(
                     "bridge.hosts.{h}: neither listen nor connect (its bridge reaches nobody)"
