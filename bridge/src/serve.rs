@@ -121,6 +121,7 @@ pub fn serve(p: &mut Process) -> anyhow::Result<()> {
         .map_err(|e| anyhow!("zenoh liveliness token: {e}"))?;
     let t = tx.clone();
     let prefix = link::alive_key(&cfg, "");
+    let own = host.clone();
     let _alive = session
         .liveliness()
         .declare_subscriber(link::alive_key(&cfg, "*"))
@@ -131,6 +132,10 @@ pub fn serve(p: &mut Process) -> anyhow::Result<()> {
                 .as_str()
                 .trim_start_matches(&prefix)
                 .to_string();
+            // Its own token: not another bridge.
+            if host == own {
+                return;
+            }
             let up = s.kind() == zenoh::sample::SampleKind::Put;
             let _ = t.send(Event::Peer { host, up });
         })
