@@ -26,7 +26,7 @@ use std::time::{Duration, Instant};
 
 use float_tests::{
     f, float, own_process_list, read_bodies, read_events, repo, signal, stop_order, summary,
-    tick_log, tick_log_starts, tick_log_ticks, TestRig,
+    tick_log, tick_log_starts, tick_log_ticks, wait_end, TestRig,
 };
 
 const TMP: &str = env!("CARGO_TARGET_TMPDIR");
@@ -113,20 +113,6 @@ fn wait_for_tick(dir: &Path, tick: u64, child: &mut std::process::Child, limit: 
         std::thread::sleep(Duration::from_micros(500));
     }
     false
-}
-
-/// Waits for float up to end; its exit code.
-fn wait_end(child: &mut std::process::Child, limit: Duration) -> Option<i32> {
-    let t = Instant::now();
-    while t.elapsed() < limit {
-        if let Ok(Some(st)) = child.try_wait() {
-            return st.code();
-        }
-        std::thread::sleep(Duration::from_millis(10));
-    }
-    let _ = child.kill();
-    let _ = child.wait();
-    panic!("float up did not end within {limit:?}");
 }
 
 /// The ticks of the record are 0, 1, 2, ... without a gap.

@@ -210,17 +210,7 @@ impl TestRig {
     /// The pids and command lines of this rig's live processes (every child gets
     /// `--rig <file>`).
     pub fn processes(&self) -> Vec<(u32, String)> {
-        let rig = self.rig.to_string_lossy().into_owned();
-        std::fs::read_dir("/proc")
-            .unwrap()
-            .flatten()
-            .filter_map(|e| {
-                let pid: u32 = e.file_name().to_str()?.parse().ok()?;
-                let c = std::fs::read(e.path().join("cmdline")).ok()?;
-                let c = String::from_utf8_lossy(&c).replace('\0', " ");
-                c.contains(&rig).then_some((pid, c))
-            })
-            .collect()
+        processes_of(&self.rig)
     }
 
     /// The pid of this rig's process `name` (`plant`, `psd`, ...), if it runs.
@@ -236,14 +226,7 @@ impl TestRig {
     /// management file per domain by design; that one is allowed), and no process of
     /// the rig is alive.
     pub fn assert_clean(&self) {
-        let left: Vec<String> = std::fs::read_dir("/dev/shm")
-            .map(|d| {
-                d.flatten()
-                    .map(|e| e.file_name().to_string_lossy().into_owned())
-                    .filter(|n| ours(n, &self.domain) && !n.ends_with(".global_mgmt"))
-                    .collect()
-            })
-            .unwrap_or_default();
+        let left = shm_left(&self.domain);
         assert!(left.is_empty(), "shared memory left behind: {left:?}");
         let alive: Vec<String> = self
             .processes()
@@ -265,6 +248,50 @@ impl Drop for TestRig {
             let _ = std::fs::remove_dir_all(&self.dir);
         }
     }
+}
+
+/// The pids and command lines of the live processes started on the rig file `rig` (every
+/// child gets `--rig <file>`).
+pub fn processes_of(rig: &Path) -> Vec<(u32, String)> {
+    let rig = rig.to_string_lossy().into_owned();
+    std::fs::read_dir("/proc")
+        .unwrap()
+        .flatten()
+        .filter_map(|e| {
+            let pid: u32 = e.file_name().to_str()?.parse().ok()?;
+            let c = std::fs::read(e.path().join("cmdline")).ok()?;
+            let c = String::from_utf8_lossy(&c).replace('\0', " ");
+            c.contains(&rig).then_some((pid, c))
+        })
+        .collect()
+}
+
+/// The shared-memory files of `domain` in /dev/shm but iceoryx2's small management file
+/// of the domain, which it keeps by design.
+pub fn shm_left(domain: &str) -> Vec<String> {
+    std::fs::read_dir("/dev/shm")
+        .map(|d| {
+            d.flatten()
+                .map(|e| e.file_name().to_string_lossy().into_owned())
+                .filter(|n| ours(n, domain) && !n.ends_with(".global_mgmt"))
+                .collect()
+        })
+        .unwrap_or_default()
+}
+
+/// Waits for `child` (a `float up`) to end; its exit code. Killed, and the test failed,
+/// after `limit`.
+pub fn wait_end(child: &mut Child, limit: std::time::Duration) -> Option<i32> {
+    let t = std::time::Instant::now();
+    while t.elapsed() < limit {
+        if let Ok(Some(st)) = child.try_wait() {
+            return st.code();
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    let _ = child.kill();
+    let _ = child.wait();
+    panic!("float up did not end within {limit:?}");
 }
 
 /// Whether the shared-memory file `name` belongs to `domain`: the domain, then the 40 hex

@@ -250,23 +250,7 @@ mod tests {
 
     #[test]
     fn every_rig_service_has_a_payload_and_its_layout_names_type_and_size() {
-        for s in [
-            services::HW_PSD,
-            services::HW_ENCODERS,
-            services::HW_VALVES,
-            services::HW_SERVOS,
-            services::BULBS,
-            services::STATE,
-            services::COMMAND,
-            services::SUPERVISOR,
-            services::MEMBERSHIP,
-            services::TRUTH,
-            services::TRUTH_PHYSICS,
-            services::PLANT_TICK,
-            services::PLANT_EVENTS,
-            services::STEP_LOG,
-            services::RECORDER,
-        ] {
+        for s in services::ALL {
             assert!(with_payload!(s, layout()).is_some(), "{s}");
             assert!(rank(s) < rank("float/plant/health"), "{s}");
         }

@@ -11,7 +11,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
-use float_tests::{bin, float, repo, summary};
+use float_tests::{bin, float, processes_of, repo, shm_left, summary, wait_end};
 
 const TMP: &str = env!("CARGO_TARGET_TMPDIR");
 
@@ -107,6 +107,20 @@ impl Drop for Net {
     }
 }
 
+/// config/split_rig.toml with absolute paths to the scenario and the PSD calibration (a
+/// `[psd]` table at its end).
+fn shipped_split_rig() -> String {
+    let text = std::fs::read_to_string(repo().join("config/split_rig.toml")).unwrap();
+    let abs = |p: &str| format!("{:?}", repo().join(p).display().to_string());
+    text.replace(
+        "scenario = \"l_assembly.toml\"",
+        &format!("scenario = {}", abs("config/l_assembly.toml")),
+    ) + &format!(
+        "\n[psd]\ncalibration = {}\n",
+        abs("config/psd_calibration.toml")
+    )
+}
+
 /// A split rig: config/split_rig.toml with this test's domains (one for the one-host
 /// run, one per host), the link on `net`'s addresses, absolute paths, the clock and
 /// extra process entries.
@@ -127,16 +141,8 @@ impl Split {
             format!("fs{id}{tag}h_"),
             format!("fs{id}{tag}r_"),
         ];
-        let text = std::fs::read_to_string(repo().join("config/split_rig.toml")).unwrap();
         let at = |a: &str| format!("tcp/{a}:7447");
-        let mut text = text
-            .replace(
-                "scenario = \"l_assembly.toml\"",
-                &format!(
-                    "scenario = {:?}",
-                    repo().join("config/l_assembly.toml").display().to_string()
-                ),
-            )
+        let mut text = shipped_split_rig()
             .replace("domain = \"float_\"", &format!("domain = {:?}", domains[0]))
             .replace("\"float_host_\"", &format!("{:?}", domains[1]))
             .replace("\"float_robot_\"", &format!("{:?}", domains[2]))
@@ -152,13 +158,6 @@ impl Split {
             );
         }
         text += extra;
-        text += &format!(
-            "\n[psd]\ncalibration = {:?}\n",
-            repo()
-                .join("config/psd_calibration.toml")
-                .display()
-                .to_string()
-        );
         let rig = dir.join("rig.toml");
         std::fs::write(&rig, text).unwrap();
         Split { dir, rig, domains }
@@ -205,30 +204,9 @@ impl Split {
     /// No process of the rig alive, no shared memory of any of its domains left (but
     /// iceoryx2's small management file of a domain, kept by design).
     fn assert_clean(&self) {
-        let rig = self.rig.to_string_lossy().into_owned();
-        let alive: Vec<String> = std::fs::read_dir("/proc")
-            .unwrap()
-            .flatten()
-            .filter_map(|e| {
-                e.file_name().to_str()?.parse::<u32>().ok()?;
-                let c = std::fs::read(e.path().join("cmdline")).ok()?;
-                let c = String::from_utf8_lossy(&c).replace('\0', " ");
-                c.contains(&rig).then_some(c)
-            })
-            .collect();
+        let alive = processes_of(&self.rig);
         assert!(alive.is_empty(), "processes left behind: {alive:?}");
-        let left: Vec<String> = std::fs::read_dir("/dev/shm")
-            .unwrap()
-            .flatten()
-            .map(|e| e.file_name().to_string_lossy().into_owned())
-            .filter(|n| {
-                self.domains.iter().any(|d| {
-                    n.strip_prefix(d.as_str()).is_some_and(|rest| {
-                        rest.len() > 40 && rest.as_bytes()[..40].iter().all(u8::is_ascii_hexdigit)
-                    })
-                }) && !n.ends_with(".global_mgmt")
-            })
-            .collect();
+        let left: Vec<String> = self.domains.iter().flat_map(|d| shm_left(d)).collect();
         assert!(left.is_empty(), "shared memory left behind: {left:?}");
     }
 }
@@ -239,20 +217,6 @@ impl Drop for Split {
             let _ = std::fs::remove_dir_all(&self.dir);
         }
     }
-}
-
-/// Waits for `child` to end (killed after `limit`); its exit code.
-fn wait(child: &mut Child, limit: Duration) -> Option<i32> {
-    let t = Instant::now();
-    while t.elapsed() < limit {
-        if let Ok(Some(st)) = child.try_wait() {
-            return st.code();
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let _ = child.kill();
-    let _ = child.wait();
-    panic!("float up did not end within {limit:?}");
 }
 
 /// The files of a run that are the same in every lockstep run of one rig.
@@ -278,7 +242,7 @@ fn the_l_assembly_split_over_two_namespaces_records_what_one_host_records_and_a_
     // The same rig file on one host: the reference.
     let mut one = split.spawn(None, None, "one", "600");
     assert_eq!(
-        wait(&mut one, Duration::from_secs(620)),
+        wait_end(&mut one, Duration::from_secs(620)),
         Some(0),
         "{}",
         split.out("one")
@@ -302,8 +266,8 @@ fn the_l_assembly_split_over_two_namespaces_records_what_one_host_records_and_a_
         ])
         .output()
         .expect("run bridge-probe");
-    let rc_host = wait(&mut host, Duration::from_secs(920));
-    let rc_robot = wait(&mut robot, Duration::from_secs(60));
+    let rc_host = wait_end(&mut host, Duration::from_secs(920));
+    let rc_robot = wait_end(&mut robot, Duration::from_secs(60));
     let wall = t.elapsed().as_secs_f64();
     assert_eq!(
         (rc_host, rc_robot),
@@ -423,8 +387,8 @@ fn a_cut_link_closes_the_valves_within_two_periods_the_supervisor_holds_and_the_
     net.link(false);
     std::thread::sleep(Duration::from_secs(1));
     net.link(true);
-    let rc_host = wait(&mut host, Duration::from_secs(60));
-    let rc_robot = wait(&mut robot, Duration::from_secs(60));
+    let rc_host = wait_end(&mut host, Duration::from_secs(60));
+    let rc_robot = wait_end(&mut robot, Duration::from_secs(60));
     split.assert_clean();
     // Both end at their wall-time limit (the assembly takes 120 s; the run resumed).
     let (sh, sr) = (summary(&split.dir.join("host")), summary(&robot_run));
@@ -514,22 +478,8 @@ fn actuation_rows(dir: &Path) -> u64 {
 fn check(tag: &str, edit: impl Fn(String) -> String) -> (Option<i32>, String) {
     let dir = Path::new(TMP).join(format!("split-check-{tag}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
-    let text = std::fs::read_to_string(repo().join("config/split_rig.toml")).unwrap();
-    let text = text.replace(
-        "scenario = \"l_assembly.toml\"",
-        &format!(
-            "scenario = {:?}",
-            repo().join("config/l_assembly.toml").display().to_string()
-        ),
-    ) + &format!(
-        "\n[psd]\ncalibration = {:?}\n",
-        repo()
-            .join("config/psd_calibration.toml")
-            .display()
-            .to_string()
-    );
     let rig = dir.join("rig.toml");
-    std::fs::write(&rig, edit(text)).unwrap();
+    std::fs::write(&rig, edit(shipped_split_rig())).unwrap();
     let out: Output = float(&["up", rig.to_str().unwrap(), "--check"]);
     let _ = std::fs::remove_dir_all(&dir);
     (
@@ -705,8 +655,8 @@ fn over_tls_the_bridges_link_and_a_peer_without_a_certificate_cannot_join() {
         .output()
         .expect("run bridge-probe");
     let mut robot = split.spawn(Some(&net), Some("robot"), "robot", "14");
-    wait(&mut host, Duration::from_secs(60));
-    wait(&mut robot, Duration::from_secs(60));
+    wait_end(&mut host, Duration::from_secs(60));
+    wait_end(&mut robot, Duration::from_secs(60));
     split.assert_clean();
     let (hb, rb) = (
         split.log("host", "host-bridge"),

@@ -587,6 +587,10 @@ mod tests {
             ]
         );
         assert_eq!(publishers("float/hw/nozzles", &list), None);
+        // Every data service of the rig has its publishing role in the table.
+        for svc in s::ALL {
+            assert!(PUBLISHED.iter().any(|(_, v)| v.contains(&svc)), "{svc}");
+        }
         assert_eq!(
             publishers(s::BULBS, &list),
             None,

@@ -56,6 +56,24 @@ pub mod services {
     pub const STEP_LOG: &str = "float/sup/log";
     /// The recorder's progress.
     pub const RECORDER: &str = "float/recorder/progress";
+    /// Every data service above (each process's health and timing apart).
+    pub const ALL: [&str; 15] = [
+        HW_PSD,
+        HW_ENCODERS,
+        HW_VALVES,
+        HW_SERVOS,
+        BULBS,
+        STATE,
+        COMMAND,
+        SUPERVISOR,
+        MEMBERSHIP,
+        TRUTH,
+        TRUTH_PHYSICS,
+        PLANT_TICK,
+        PLANT_EVENTS,
+        STEP_LOG,
+        RECORDER,
+    ];
     /// Status of a process: `float/<process>/health`.
     pub fn health(process: &str) -> String {
         format!("float/{process}/health")
