@@ -123,8 +123,30 @@ pub fn session_config(
     host: &str,
     rig: &RigConfig,
 ) -> anyhow::Result<zenoh::Config> {
-    let h = &cfg.hosts[host];
     let routes = cfg.routes(&rig.process_list());
+    let mut c = link_config(cfg, host, rig);
+    c["id"] = json!(zid(cfg, host));
+    c["access_control"] = access_control(cfg, host, &routes, &peers(rig, host));
+    zenoh::Config::from_json5(&c.to_string())
+        .map_err(|e| anyhow!("zenoh config of host {host:?}: {e}"))
+}
+
+/// The configuration of a bench probe on `host` (`bridge-probe ping|pong`): the link of
+/// that host's bridge (its mode, endpoints, lease and TLS), a zenoh id of its own and no
+/// access control, for a bare zenoh hop over the same link while the bridges are down.
+pub fn probe_config(
+    cfg: &BridgeConfig,
+    host: &str,
+    rig: &RigConfig,
+) -> anyhow::Result<zenoh::Config> {
+    zenoh::Config::from_json5(&link_config(cfg, host, rig).to_string())
+        .map_err(|e| anyhow!("zenoh config of host {host:?}: {e}"))
+}
+
+/// What a session on `host` takes from the rig file: mode, endpoints, the link's lease,
+/// TLS, no scouting.
+fn link_config(cfg: &BridgeConfig, host: &str, rig: &RigConfig) -> Value {
+    let h = &cfg.hosts[host];
     let lease = cfg.link_timeout_ms.round() as u64;
     let mut link = json!({ "tx": { "lease": lease, "keep_alive": 4 } });
     if let Some(tls) = &cfg.tls {
@@ -143,8 +165,7 @@ pub fn session_config(
             "verify_name_on_connect": false,
         });
     }
-    let c = json!({
-        "id": zid(cfg, host),
+    json!({
         "mode": h.mode.name(),
         // Given even when empty: a peer without listen endpoints would listen on every
         // interface.
@@ -157,8 +178,5 @@ pub fn session_config(
         },
         "scouting": { "multicast": { "enabled": false }, "gossip": { "enabled": false } },
         "transport": { "link": link },
-        "access_control": access_control(cfg, host, &routes, &peers(rig, host)),
-    });
-    zenoh::Config::from_json5(&c.to_string())
-        .map_err(|e| anyhow!("zenoh config of host {host:?}: {e}"))
+    })
 }

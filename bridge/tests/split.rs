@@ -698,3 +698,128 @@ fn over_tls_the_bridges_link_and_a_peer_without_a_certificate_cannot_join() {
         said.trim()
     );
 }
+
+/// One column of a CSV file, by name, as numbers (empty cells left out).
+fn csv_column(path: &Path, name: &str) -> Vec<Option<u64>> {
+    let mut rd = csv::Reader::from_path(path).unwrap();
+    let h = rd.headers().unwrap().clone();
+    let i = h
+        .iter()
+        .position(|c| c == name)
+        .unwrap_or_else(|| panic!("{name} not in {}", path.display()));
+    rd.records()
+        .map(|r| r.unwrap()[i].parse::<u64>().ok())
+        .collect()
+}
+
+#[test]
+fn float_bench_on_a_split_rig_measures_the_bridge_crossings_beside_a_bare_zenoh_round_trip() {
+    if !netns_allowed() {
+        return;
+    }
+    let _one = ONE_AT_A_TIME.lock().unwrap_or_else(|e| e.into_inner());
+    let net = Net::new(4);
+    let split = Split::new("bench", &net, "lockstep", false, "");
+    let out = split.dir.join("bench");
+    let via = |k: usize, h: &str| format!("{h}=ip netns exec {}", net.ns[k]);
+    let (rate, duration, baseline) = (100.0, 2.0, 0.5);
+    let run = Command::new(bin("float"))
+        .args(["bench", split.rig.to_str().unwrap(), "--split"])
+        .args(["--via", &via(0, "host"), "--via", &via(1, "robot")])
+        .args(["--duration", &duration.to_string()])
+        .args(["--baseline-duration", &baseline.to_string()])
+        .args(["--skip-lockstep", "--out", out.to_str().unwrap()])
+        .current_dir(repo())
+        .output()
+        .expect("run float bench");
+    let text = String::from_utf8_lossy(&run.stdout);
+    assert!(
+        run.status.success(),
+        "{text}\n{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    split.assert_clean();
+    let b: toml::Table = std::fs::read_to_string(out.join("bench.toml"))
+        .unwrap()
+        .parse()
+        .unwrap();
+    // Every tick of the duration measured, counted from the first that was actuated
+    // (the plant ticks from when the bridges joined, the far side may still be starting).
+    let cycles = b["cycles"].as_integer().unwrap();
+    assert_eq!(cycles, (rate * duration) as i64, "{text}");
+    // The bare zenoh hop: every ping answered within its period.
+    let rtt = csv_column(&out.join("zenoh_rtt.csv"), "rtt_ns");
+    assert_eq!(rtt.len(), (rate * baseline) as usize, "{text}");
+    assert!(rtt.iter().all(|v| v.is_some_and(|v| v > 0)));
+    for k in ["bridge", "zenoh_rtt", "e2e"] {
+        assert!(b["p50_ns"][k].as_integer().unwrap() > 0, "{k}: {text}");
+    }
+    assert!(b["bridge_over_zenoh_p50"].as_float().unwrap() > 0.0);
+    assert!(text.contains("the tick's 2 bridge crossings"), "{text}");
+    assert!(text.contains("hop 1 plant->psd (sent -> sent) [across hosts]"));
+    // The crossings were taken without a shared clock (the end to end on the robot's,
+    // each host's own parts on its own). The namespaces do share one, so here they can
+    // also be taken directly, per tick: the frame's way to the PSD acquisition plus the
+    // valve command's way back to the plant, from the raw stamps.
+    let col = |n: &str| csv_column(&out.join("ticks.csv"), n);
+    let (plant_sent, psd_recv, act_sent, plant_recv) = (
+        col("plant_sent_ns"),
+        col("psd_recv_ns"),
+        col("actuator_sent_ns"),
+        col("plant_recv_ns"),
+    );
+    let mut direct: Vec<u64> = (0..plant_sent.len())
+        .filter_map(|i| {
+            let out = psd_recv[i]? - plant_sent[i]?;
+            let back = plant_recv[i]?.checked_sub(act_sent[i]?)?;
+            Some(out + back)
+        })
+        .collect();
+    direct.sort_unstable();
+    let mut taken: Vec<u64> = std::fs::read_to_string(out.join("samples.csv"))
+        .unwrap()
+        .lines()
+        .filter_map(|l| l.strip_prefix("bridge,"))
+        .map(|v| v.parse().unwrap())
+        .collect();
+    taken.sort_unstable();
+    assert_eq!(taken.len(), cycles as usize);
+    assert_eq!(
+        taken, direct,
+        "the clock-free crossings differ from the direct ones"
+    );
+    println!(
+        "float bench --split (2 namespaces): {cycles} cycles; the tick's bridge crossings p50 \
+         {} us, the bare zenoh round trip p50 {} us",
+        b["p50_ns"]["bridge"].as_integer().unwrap() / 1000,
+        b["p50_ns"]["zenoh_rtt"].as_integer().unwrap() / 1000
+    );
+}
+
+#[test]
+fn float_bench_split_refuses_a_rig_on_one_host_and_an_unknown_via_host() {
+    let out = float(&["bench", "config/rig.toml", "--split"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--split: config/rig.toml has no [bridge] section"),
+        "{err}"
+    );
+    let out = float(&[
+        "bench",
+        "config/split_rig.toml",
+        "--split",
+        "--via",
+        "rover=ssh rover",
+    ]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("--via rover=...: \"rover\" is not a host"),
+        "{err}"
+    );
+    let out = float(&["bench", "config/split_rig.toml", "--via", "robot=ssh robot"]);
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("--via needs --split"), "{err}");
+}

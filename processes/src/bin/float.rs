@@ -139,6 +139,16 @@ enum Cmd {
         /// 0 = the normal scheduler. Needs root or CAP_SYS_NICE. Default: the rig's.
         #[arg(long, value_parser = clap::value_parser!(u8).range(0..=94))]
         fifo: Option<u8>,
+        /// A split rig as deployed: each host's side by `float up --host`, and the tick's
+        /// bridge crossings beside a bare zenoh round trip over the same link. The hosts'
+        /// run folders must be readable here (one machine or a shared file system).
+        #[arg(long)]
+        split: bool,
+        /// With --split: how a host's side is started, `HOST=COMMAND` (`robot=ssh
+        /// robot-pc`, `robot=ip netns exec robot`); repeatable; a host without one runs
+        /// here.
+        #[arg(long, value_name = "HOST=COMMAND", value_parser = float_processes::tools::bench::split::parse_via)]
+        via: Vec<(String, Vec<String>)>,
     },
     /// Monte-Carlo campaign: N lockstep runs of the rig, as many at once as --jobs, each
     /// with its own seed and the values its [campaign] section draws (mass and inertia
@@ -299,16 +309,22 @@ fn main() -> ExitCode {
             out,
             skip_lockstep,
             fifo,
+            split,
+            via,
         } => cmd_bench(
-            bench_options(
-                rig,
-                rate,
-                duration,
-                baseline_duration,
-                placement,
-                stall_us,
-                out,
-            ),
+            float_processes::tools::bench::BenchOptions {
+                split,
+                via,
+                ..bench_options(
+                    rig,
+                    rate,
+                    duration,
+                    baseline_duration,
+                    placement,
+                    stall_us,
+                    out,
+                )
+            },
             wait.as_deref(),
             skip_lockstep,
             fifo,
@@ -627,6 +643,8 @@ fn bench_options(
         out,
         skip_lockstep: false,
         fifo: None,
+        split: false,
+        via: Vec::new(),
     }
 }
 

@@ -42,6 +42,27 @@ impl Outcome {
     }
 }
 
+/// How a run ended, from its `summary.toml` (`outcome` and `detail`); `None` if it
+/// names none of [`Outcome`]'s.
+pub fn outcome_of(summary: &toml::Table) -> Option<Outcome> {
+    let detail = summary
+        .get("detail")
+        .and_then(|v| v.as_str())
+        .unwrap_or_default()
+        .to_string();
+    Some(match summary.get("outcome")?.as_str()? {
+        "done" => Outcome::Done,
+        "failed" => Outcome::Failed(detail),
+        "died" => {
+            let (n, how) = detail.split_once(": ").unwrap_or((detail.as_str(), ""));
+            Outcome::Died(n.to_string(), how.to_string())
+        }
+        "interrupted" => Outcome::Interrupted,
+        "timed_out" => Outcome::TimedOut,
+        _ => return None,
+    })
+}
+
 /// Writes `text` to `path`, creating it, synced to disk.
 fn write_text(path: &Path, text: &str) -> std::io::Result<()> {
     use std::io::Write;
@@ -221,4 +242,29 @@ pub fn write(
         "summary ({}):\n{text}",
         dir.join("summary.toml").display()
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn an_outcome_reads_back_from_its_summary_fields() {
+        for o in [
+            Outcome::Done,
+            Outcome::Failed("docking missed".into()),
+            Outcome::Died("plant".into(), "killed by signal 9".into()),
+            Outcome::Interrupted,
+            Outcome::TimedOut,
+        ] {
+            let (name, detail) = o.describe();
+            let mut t = toml::Table::new();
+            t.insert("outcome".into(), name.into());
+            t.insert("detail".into(), detail.into());
+            assert_eq!(outcome_of(&t), Some(o));
+        }
+        let mut t = toml::Table::new();
+        t.insert("outcome".into(), "exploded".into());
+        assert_eq!(outcome_of(&t), None);
+    }
 }

@@ -188,6 +188,18 @@ pub struct BenchSummary {
     /// Likewise at the 99th percentile.
     #[serde(default)]
     pub e2e_over_chain_p99: f64,
+    /// A split rig's bridge crossings of a tick over the bare zenoh round trip of the
+    /// same link (scaled to as many hops), at the median (-1: not a split bench).
+    #[serde(default = "not_measured")]
+    pub bridge_over_zenoh_p50: f64,
+    /// Likewise at the 99th percentile.
+    #[serde(default = "not_measured")]
+    pub bridge_over_zenoh_p99: f64,
+}
+
+/// -1: a figure this bench did not measure.
+fn not_measured() -> f64 {
+    -1.0
 }
 
 /// `replay_summary.toml` of the replay source: the log played and how the live pipeline

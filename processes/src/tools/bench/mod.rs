@@ -46,6 +46,7 @@ pub mod peer;
 mod prepare;
 mod procio;
 mod report;
+pub mod split;
 mod stalls;
 mod stats;
 
@@ -58,6 +59,7 @@ use std::time::Duration;
 use crate::say;
 use anyhow::{bail, Context, Result};
 use float_shared::records::folder;
+use float_shared::rig::sys::termination_requested;
 use float_shared::rig::RigConfig;
 use float_shared::rig::WaitMode;
 
@@ -65,7 +67,7 @@ use crate::tools::up::{self, Outcome, UpOptions};
 use baselines::{hop_kinds, run_baselines, run_chain, HopKind};
 use procio::{IoProbe, PerTick};
 use stalls::{segment, stalls, DetectorLog, Detectors, Segment};
-use stats::{read_ticks, rig_figures, RigFigures, Series, Tick};
+use stats::{first_measured, read_ticks, rig_figures, RigFigures, Series, Tick};
 
 /// Ticks left out at the start of the rig run (page faults, cold caches, connections).
 pub const WARMUP_TICKS: u64 = 10;
@@ -94,6 +96,11 @@ pub struct BenchOptions {
     /// SCHED_FIFO priority (with mlockall) of every process and baseline peer; default
     /// the rig's `[timing] fifo_priority`.
     pub fifo: Option<u8>,
+    /// `--split`: run a split rig as deployed, each host's side through its `--via`
+    /// command, and measure the bridge crossings beside a bare zenoh round trip.
+    pub split: bool,
+    /// `--via HOST=COMMAND`: how a host's side is started (none: here).
+    pub via: Vec<(String, Vec<String>)>,
 }
 
 /// A checked bench: the derived rig files' contents and what they resolve to.
@@ -110,6 +117,8 @@ pub struct Prepared {
     cpus: Option<[usize; 5]>,
     allowed: Vec<usize>,
     notes: Vec<String>,
+    /// With `--split`: the hosts, how each is reached, where each stage runs.
+    split: Option<split::SplitPlan>,
 }
 
 /// What the three phases measured.
@@ -126,6 +135,8 @@ struct Phases {
     lockstep: Option<(Outcome, toml::Table)>,
     /// Per process of the rig run: what it asked of the kernel per tick.
     io: BTreeMap<String, PerTick>,
+    /// With `--split`: the bare zenoh round trips over the link.
+    zenoh: Option<Series>,
 }
 
 /// Everything the report shows: the phases' figures joined with the detector's stalls.
@@ -150,6 +161,8 @@ struct Results {
     st: Vec<(u64, u64, u64, usize)>,
     /// Per process of the rig run: what it asked of the kernel per tick.
     io: BTreeMap<String, PerTick>,
+    /// With `--split`: the bare zenoh round trips over the link.
+    zenoh: Option<Series>,
 }
 
 /// Runs the bench; returns the folder it wrote.
@@ -188,6 +201,10 @@ fn run_phases(
     segs: &mut Vec<Segment>,
 ) -> Result<Phases> {
     let (outcome, ticks, io) = run_rig(pr, dir, rt_rig, segs)?;
+    let zenoh = match &pr.split {
+        Some(plan) => Some(run_zenoh(pr, plan, dir, rt_rig, base_s, segs)?),
+        None => None,
+    };
     let chain = run_chain(pr, dir, base_s, segs)?;
     let bases = run_baselines(pr, dir, kinds, base_s, segs)?;
     let lockstep = run_lockstep(pr, dir, lk_rig, segs)?;
@@ -198,11 +215,13 @@ fn run_phases(
         chain,
         lockstep,
         io,
+        zenoh,
     })
 }
 
-/// Phase 1: the rig in `realtime` through `float up` for the duration; its tick records
-/// and each process's system calls and switches per tick (over the duration's middle).
+/// Phase 1: the rig in `realtime` through `float up` for the duration (a split rig:
+/// each host's side); its tick records and each process's system calls and switches per
+/// tick (over the duration's middle).
 fn run_rig(
     pr: &Prepared,
     dir: &Path,
@@ -212,33 +231,84 @@ fn run_rig(
     let o = &pr.opts;
     say!("  running the rig ...");
     let rig_dir = dir.join("rig");
+    // Start-up (about 0.3 s here), warm-up and the duration measured; a split rig's
+    // plant starts once the bridges have joined (about a second between namespaces).
+    let join_slack = if pr.split.is_some() { 5.0 } else { 0.0 };
+    let max_wall = Duration::from_secs_f64(
+        o.duration + (WARMUP_TICKS + 5) as f64 / pr.rate + 2.0 + join_slack,
+    );
+    let (expect, settle) = match &pr.split {
+        // The probe knows a process by its program's name: the bridges share one.
+        Some(_) => {
+            let list = pr.rig.process_list();
+            let programs: std::collections::BTreeSet<&str> =
+                list.iter().map(|e| e.command.as_str()).collect();
+            (programs.len(), 1.0 + join_slack)
+        }
+        None => (float_shared::rig::PIPELINE.len() + 1, 1.0),
+    };
     let probe = IoProbe::start(
         std::fs::canonicalize(rt_rig)?,
-        float_shared::rig::PIPELINE.len() + 1,
-        Duration::from_secs(1),
+        expect,
+        Duration::from_secs_f64(settle),
         Duration::from_secs_f64((o.duration * 0.8).max(0.2)),
         pr.rate,
     );
-    let (_, outcome) = segment("rig", segs, || {
-        up::up(
-            rt_rig,
-            &UpOptions {
-                out: Some(rig_dir.clone()),
-                // Start-up (about 0.3 s here), warm-up and the duration measured.
-                max_wall: Some(Duration::from_secs_f64(
-                    o.duration + (WARMUP_TICKS + 5) as f64 / pr.rate + 2.0,
-                )),
-                quiet: true,
-                ..Default::default()
-            },
-        )
+    let (outcome, records) = segment("rig", segs, || -> Result<_> {
+        match &pr.split {
+            Some(plan) => {
+                let (oc, folders) =
+                    split::run_up(plan, rt_rig, &rig_dir, max_wall, join_timeout(pr))?;
+                // The recorder writes every stage's tick records where it runs.
+                let host = recorder_host(pr).unwrap_or_else(|| plan.hosts[0].clone());
+                Ok((oc, folders[&host].clone()))
+            }
+            None => {
+                let (_, oc) = up::up(
+                    rt_rig,
+                    &UpOptions {
+                        out: Some(rig_dir.clone()),
+                        max_wall: Some(max_wall),
+                        quiet: true,
+                        ..Default::default()
+                    },
+                )?;
+                Ok((oc, rig_dir.clone()))
+            }
+        }
     })?;
     let io = probe.finish();
     if outcome == Outcome::Interrupted {
         bail!("interrupted");
     }
-    let ticks = read_ticks(&rig_dir)?;
+    let ticks = read_ticks(&records)?;
     Ok((outcome, ticks, io))
+}
+
+/// How long a split rig's bridges wait for each other (`[bridge] join_timeout_s`).
+fn join_timeout(pr: &Prepared) -> Duration {
+    Duration::from_secs_f64(pr.rig.bridge.as_ref().map_or(0.0, |b| b.join_timeout_s))
+}
+
+/// Phase 1b, split rigs: the bare zenoh round trip over the bridges' link, as many pings
+/// at the rig's rate as the baselines' duration holds.
+fn run_zenoh(
+    pr: &Prepared,
+    plan: &split::SplitPlan,
+    dir: &Path,
+    rt_rig: &Path,
+    base_s: f64,
+    segs: &mut Vec<Segment>,
+) -> Result<Series> {
+    say!("  bare zenoh round trip over the link ...");
+    let count = (base_s * pr.rate).round().max(1.0) as u64;
+    let s = segment("zenoh", segs, || {
+        split::run_zenoh(plan, rt_rig, dir, pr.rate, count, join_timeout(pr))
+    })?;
+    if termination_requested() {
+        bail!("interrupted");
+    }
+    Ok(s)
 }
 
 /// Phase 3: the lockstep L assembly, unless skipped; how it ended and its summary.
@@ -254,23 +324,45 @@ fn run_lockstep(
     } else {
         say!("  lockstep L assembly ...");
         let lk_dir = dir.join("lockstep");
-        let (_, oc) = segment("lockstep", segs, || {
-            up::up(
-                lk_rig,
-                &UpOptions {
-                    out: Some(lk_dir.clone()),
-                    max_wall: Some(Duration::from_secs(600)),
-                    quiet: true,
-                    ..Default::default()
-                },
-            )
+        let limit = Duration::from_secs(600);
+        let (oc, summary_dir) = segment("lockstep", segs, || -> Result<_> {
+            match &pr.split {
+                // The recorder's host's summary has the simulated time.
+                Some(plan) => {
+                    let (oc, folders) =
+                        split::run_up(plan, lk_rig, &lk_dir, limit, join_timeout(pr))?;
+                    let host = recorder_host(pr).unwrap_or_else(|| plan.hosts[0].clone());
+                    Ok((oc, folders[&host].clone()))
+                }
+                None => {
+                    let (_, oc) = up::up(
+                        lk_rig,
+                        &UpOptions {
+                            out: Some(lk_dir.clone()),
+                            max_wall: Some(limit),
+                            quiet: true,
+                            ..Default::default()
+                        },
+                    )?;
+                    Ok((oc, lk_dir.clone()))
+                }
+            }
         })?;
         if oc == Outcome::Interrupted {
             bail!("interrupted");
         }
-        Some((oc, run_summary(&lk_dir)?))
+        Some((oc, run_summary(&summary_dir)?))
     };
     Ok(lockstep)
+}
+
+/// The host of the rig's recorder, if it has one.
+fn recorder_host(pr: &Prepared) -> Option<String> {
+    pr.rig
+        .process_list()
+        .into_iter()
+        .find(|e| e.role == float_shared::rig::processes::Role::Recorder)
+        .map(|e| e.host)
 }
 
 /// A run folder's `summary.toml`.
@@ -293,7 +385,12 @@ fn judge(
     let threshold = (o.stall_us * 1e3) as u64;
     let st = stalls(&logs, threshold);
     let count = (o.duration * pr.rate).round().max(1.0) as u64;
-    let rf = rig_figures(phases.ticks, count, pr.rig.period_ns(), &st);
+    let first = first_measured(&phases.ticks, pr.split.is_some());
+    let mut rf = rig_figures(phases.ticks, first, count, pr.rig.period_ns(), &st);
+    if let Some(plan) = &pr.split {
+        let crossing = split::crossing_series(&rf.ticks, &plan.crosses);
+        rf.series.push(crossing);
+    }
     Results {
         rf,
         bases: phases.bases,
@@ -305,5 +402,6 @@ fn judge(
         segs,
         st,
         io: phases.io,
+        zenoh: phases.zenoh,
     }
 }

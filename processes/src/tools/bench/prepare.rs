@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use float_shared::records::folder;
+use float_shared::rig::processes::Role;
 use float_shared::rig::{sys, WaitMode};
 use float_shared::rig::{Boundary, Placement, RigConfig};
 
@@ -52,6 +53,15 @@ pub fn prepare(opts: &BenchOptions) -> Result<Prepared, String> {
     realtime.insert("physics_rate_hz".into(), toml::Value::Float(physics));
     realtime.insert("timing".into(), timing(true));
     fit_min_on(&rig, rate, &mut realtime, &mut notes);
+    let split = match opts.split {
+        true => {
+            let plan = super::split::plan(&rig, &opts.via, &file)?;
+            bridge_timing(&rig, &plan, &mut realtime);
+            Some(plan)
+        }
+        false if !opts.via.is_empty() => return Err("--via needs --split".into()),
+        false => None,
+    };
     let mut lockstep = base;
     lockstep.insert("clock".into(), toml::Value::String("lockstep".into()));
     lockstep.insert("timing".into(), timing(false));
@@ -59,6 +69,12 @@ pub fn prepare(opts: &BenchOptions) -> Result<Prepared, String> {
     let mut rt = check_derived(opts, &file, &realtime, "bench")?;
     check_derived(opts, &file, &lockstep, "lockstep")?;
     rt.ipc = rig.ipc.clone();
+    if let Some(plan) = &split {
+        // Each host's side as `float up --host` will check it.
+        for h in &plan.hosts {
+            up::check_on(&opts.rig, Some(h)).map_err(|e| e.to_string())?;
+        }
+    }
     let allowed = sys::allowed_cpus();
     let cpus = rt.timing.placement.resolve(&allowed).map_err(|e| e.0)?;
     Ok(Prepared {
@@ -74,6 +90,7 @@ pub fn prepare(opts: &BenchOptions) -> Result<Prepared, String> {
         cpus,
         allowed,
         notes,
+        split,
     })
 }
 
@@ -150,6 +167,25 @@ fn base_table(opts: &BenchOptions, rig: &RigConfig, file: &str) -> Result<toml::
             }
         }
     }
+    // A split rig's certificates, keys and CA are relative to the rig file too.
+    if let Some(toml::Value::Table(b)) = base.get_mut("bridge") {
+        let abs_in = |t: &mut toml::Table, k: &str| {
+            if let Some(toml::Value::String(p)) = t.get_mut(k) {
+                *p = abs_string(&rig.resolve(Path::new(p.as_str())));
+            }
+        };
+        if let Some(toml::Value::Table(tls)) = b.get_mut("tls") {
+            abs_in(tls, "ca");
+        }
+        if let Some(toml::Value::Table(hosts)) = b.get_mut("hosts") {
+            for (_, h) in hosts.iter_mut() {
+                if let toml::Value::Table(h) = h {
+                    abs_in(h, "cert");
+                    abs_in(h, "key");
+                }
+            }
+        }
+    }
     let psd = base
         .entry("psd")
         .or_insert_with(|| toml::Value::Table(toml::Table::new()));
@@ -200,6 +236,38 @@ fn timing_table(
         t.insert("priorities".into(), toml::Value::Table(own));
     }
     toml::Value::Table(t)
+}
+
+/// A split rig's realtime run: the tick records of the stages away from the recorder's
+/// host cross to it too (`float/<stage>/timing` added to `[bridge] services`).
+fn bridge_timing(rig: &RigConfig, plan: &super::split::SplitPlan, realtime: &mut toml::Table) {
+    let list = rig.process_list();
+    let Some(rec) = list.iter().find(|e| e.role == Role::Recorder) else {
+        return;
+    };
+    let Some(toml::Value::Table(b)) = realtime.get_mut("bridge") else {
+        return;
+    };
+    let services = b
+        .entry("services")
+        .or_insert_with(|| toml::Value::Array(Vec::new()));
+    let toml::Value::Array(services) = services else {
+        return;
+    };
+    for (i, p) in float_shared::rig::PIPELINE.iter().enumerate() {
+        let Some(_) = list.iter().find(|e| e.role == super::split::STAGE_ROLES[i]) else {
+            continue;
+        };
+        let name = float_shared::wire::services::timing(p);
+        let listed = services.iter().any(|v| match v {
+            toml::Value::String(s) => *s == name,
+            toml::Value::Table(t) => t.get("name").and_then(|n| n.as_str()) == Some(&name),
+            _ => false,
+        });
+        if plan.stage_host[i] != rec.host && !listed {
+            services.push(toml::Value::String(name));
+        }
+    }
 }
 
 /// An actuator minimum on-time that does not fit in the period becomes a fifth of it

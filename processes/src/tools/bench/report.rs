@@ -134,8 +134,11 @@ pub(super) fn announce(pr: &Prepared, dir: &Path, base_s: f64, kinds: &[HopKind]
 /// Prints the report and writes every file of the folder but the rig files and the
 /// baselines' own.
 pub(super) fn write_report(pr: &Prepared, dir: &Path, r: &Results) -> Result<()> {
-    let table = latency_table(r);
+    let table = latency_table(pr, r);
     let (mut out, csv) = format_table(&table)?;
+    if let Some(plan) = &pr.split {
+        write_split_note(&mut out, plan)?;
+    }
     let cycles = Cycles::of(&r.rf);
     write_cycles(&mut out, pr, r, &cycles)?;
     write_host_stalls(&mut out, pr, r)?;
@@ -163,14 +166,16 @@ pub(super) fn write_report(pr: &Prepared, dir: &Path, r: &Results) -> Result<()>
 
 /// The rows of the latency table: end to end, hops, transports, compute, lateness,
 /// baselines, each with the baseline it is compared with.
-fn latency_table(r: &Results) -> Vec<TableRow<'_>> {
+fn latency_table<'a>(pr: &'a Prepared, r: &'a Results) -> Vec<TableRow<'a>> {
     let Results {
         rf,
         bases,
         kind_of,
         chain,
+        zenoh,
         ..
     } = r;
+    let split = pr.split.as_ref();
     let base_of = |k: HopKind| bases.iter().find(|b| b.0.tag() == k.tag()).unwrap();
     let get = |name: &str| rf.get(name);
     let mut table: Vec<TableRow> = Vec::new();
@@ -186,10 +191,27 @@ fn latency_table(r: &Results) -> Vec<TableRow<'_>> {
         chain,
         Some((sum_base(0.5), sum_base(0.99))),
     ));
+    if let (Some(plan), Some(z)) = (split, zenoh) {
+        let k = plan.crossings() as u64;
+        table.push((
+            format!("  the tick's {k} bridge crossings (end to end - each host's part)"),
+            get("bridge"),
+            Some((z.q(0.5) * k / 2, z.q(0.99) * k / 2)),
+        ));
+        table.push((
+            "  bare zenoh round trip, same link (PSD frame out, valve command back)".into(),
+            z,
+            None,
+        ));
+    }
+    let across = |i: usize| match split {
+        Some(p) if p.crosses[i] => " [across hosts]",
+        _ => "",
+    };
     for (i, h) in HOPS.iter().enumerate() {
         let b = &base_of(kind_of[i]).1;
         table.push((
-            format!("  hop {} {h} (sent -> sent)", i + 1),
+            format!("  hop {} {h} (sent -> sent){}", i + 1, across(i)),
             get(&format!("hop{}", i + 1)),
             Some((b.q(0.5), b.q(0.99))),
         ));
@@ -197,7 +219,7 @@ fn latency_table(r: &Results) -> Vec<TableRow<'_>> {
     for (i, h) in HOPS.iter().enumerate() {
         let b = &base_of(kind_of[i]).1;
         table.push((
-            format!("  transport {} {h} (sent -> taken)", i + 1),
+            format!("  transport {} {h} (sent -> taken){}", i + 1, across(i)),
             get(&format!("wake{}", i + 1)),
             Some((b.q(0.5), b.q(0.99))),
         ));
@@ -310,6 +332,29 @@ fn format_table(table: &[TableRow]) -> Result<(String, String)> {
          moments before and can beat them."
     )?;
     Ok((out, csv))
+}
+
+/// The footnote of a split rig's rows.
+fn write_split_note(out: &mut String, plan: &super::split::SplitPlan) -> Result<()> {
+    writeln!(
+        out,
+        "  across hosts ({}): the crossings are the end to end (on the plant's clock) less \
+         every stage's own time and every hop that stays on one host (each on its host's \
+         clock): the bridges out and in, the link and the next stage's wake-up, for the {} \
+         hops that cross; x: to the bare zenoh round trip times {}/2, pinged over the same \
+         link right after the rig ran (the bridges down), a PSD frame's bytes out and a valve \
+         command's back. The hops marked [across hosts] subtract two hosts' stamps: right \
+         only where they share a clock (namespaces on one machine).",
+        plan.stage_host
+            .iter()
+            .zip(PIPELINE)
+            .map(|(h, p)| format!("{p} on {h}"))
+            .collect::<Vec<_>>()
+            .join(", "),
+        plan.crossings(),
+        plan.crossings()
+    )?;
+    Ok(())
 }
 
 /// The cycles missed and late, in all and during a host stall.
@@ -477,6 +522,7 @@ fn write_raw_files(dir: &Path, r: &Results) -> Result<()> {
         .iter()
         .chain(bases.iter().flat_map(|b| [&b.1, &b.2]))
         .chain([&r.chain])
+        .chain(&r.zenoh)
     {
         for v in &s.ns {
             writeln!(w, "{},{v}", s.name)?;
@@ -512,6 +558,21 @@ fn write_bench_toml(dir: &Path, pr: &Prepared, r: &Results, c: &Cycles, rtf: f64
             .iter()
             .chain(r.bases.iter().flat_map(|b| [&b.1, &b.2]))
             .chain([&r.chain])
+            .chain(&r.zenoh)
+    };
+    let bridge_ratio = |q: f64| match (&pr.split, &r.zenoh) {
+        (Some(plan), Some(z)) => {
+            let (a, b) = (
+                r.rf.get("bridge").q(q),
+                z.q(q) * plan.crossings() as u64 / 2,
+            );
+            if a == 0 || b == 0 {
+                -1.0
+            } else {
+                a as f64 / b as f64
+            }
+        }
+        _ => -1.0,
     };
     let ratio = |q: f64| {
         let (a, b) = (r.rf.get("e2e").q(q), r.chain.q(q));
@@ -538,6 +599,8 @@ fn write_bench_toml(dir: &Path, pr: &Prepared, r: &Results, c: &Cycles, rtf: f64
         per_tick: r.io.clone(),
         e2e_over_chain_p50: ratio(0.5),
         e2e_over_chain_p99: ratio(0.99),
+        bridge_over_zenoh_p50: bridge_ratio(0.5),
+        bridge_over_zenoh_p99: bridge_ratio(0.99),
     };
     std::fs::write(dir.join("bench.toml"), toml::to_string(&summary)?)?;
     Ok(())
@@ -597,6 +660,10 @@ fn plot_latency_cdf(dir: &Path, pr: &Prepared, r: &Results) -> Result<()> {
             get(&format!("hop{}", i + 1)),
             false,
         ));
+    }
+    if let Some(z) = &r.zenoh {
+        plotted.push(("bridge crossings of a tick".into(), get("bridge"), false));
+        plotted.push(("bare zenoh round trip".into(), z, true));
     }
     for (k, iox, uds) in bases {
         plotted.push((format!("bare iceoryx2, {}", k.tag()), iox, true));

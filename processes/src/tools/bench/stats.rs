@@ -60,7 +60,8 @@ pub(super) const HOPS: [&str; 5] = [
     "actuator->plant",
 ];
 
-/// The tick records of the rig run in `dir`, joined by the plant's ticks.
+/// The tick records of the rig run in `dir` (the recorder's), joined by the plant's
+/// ticks.
 pub(super) fn read_ticks(dir: &Path) -> Result<Vec<Tick>> {
     let mut maps: Vec<HashMap<u64, TickRecord>> = Vec::new();
     for p in PIPELINE {
@@ -118,16 +119,33 @@ pub(super) fn d(a: u64, b: u64) -> Option<u64> {
     }
 }
 
-/// The figures of ticks `WARMUP_TICKS .. WARMUP_TICKS + count`.
+/// The first tick measured: `WARMUP_TICKS` after the first; with `after_first_actuated`
+/// (a split rig, whose plant may start ticking before the far side is up), after the
+/// first tick whose valve command reached the plant.
+pub(super) fn first_measured(ticks: &[Tick], after_first_actuated: bool) -> u64 {
+    let first = if after_first_actuated {
+        ticks
+            .iter()
+            .filter_map(|t| t.r[0])
+            .find(|p| p.recv_ns != 0)
+            .map_or(0, |p| p.tick)
+    } else {
+        0
+    };
+    first + WARMUP_TICKS
+}
+
+/// The figures of ticks `first .. first + count`.
 pub(super) fn rig_figures(
     ticks: Vec<Tick>,
+    first: u64,
     count: u64,
     period_ns: u64,
     stalls: &[(u64, u64, u64, usize)],
 ) -> RigFigures {
     let ticks: Vec<Tick> = ticks
         .into_iter()
-        .filter(|t| t.r[0].is_some_and(|p| p.tick >= WARMUP_TICKS && p.tick < WARMUP_TICKS + count))
+        .filter(|t| t.r[0].is_some_and(|p| p.tick >= first && p.tick < first + count))
         .collect();
     let mut e2e = Vec::new();
     let mut hop: [Vec<u64>; 5] = Default::default();
@@ -277,7 +295,15 @@ mod tests {
         // A stall after tick 15's valve command came, within tick 16's window.
         let t16 = 1_000_000_000 + 16 * period;
         let stall = [(t16 + 6_000_000, t16 + 9_000_000, 2_000_000, 0)];
-        let f = rig_figures(ticks, 1000, period, &stall);
+        assert_eq!(first_measured(&ticks, false), WARMUP_TICKS);
+        assert_eq!(first_measured(&ticks, true), WARMUP_TICKS);
+        let mut late_start = ticks.clone();
+        for t in &mut late_start[..3] {
+            t.r[0].as_mut().unwrap().recv_ns = 0;
+        }
+        assert_eq!(first_measured(&late_start, true), 3 + WARMUP_TICKS);
+        assert_eq!(first_measured(&late_start, false), WARMUP_TICKS);
+        let f = rig_figures(ticks, WARMUP_TICKS, 1000, period, &stall);
         assert_eq!(f.ticks.len(), 10);
         let e2e = f.series.iter().find(|s| s.name == "e2e").unwrap();
         assert_eq!(e2e.q(0.5), 90_000);
