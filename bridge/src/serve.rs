@@ -90,6 +90,15 @@ pub fn serve(p: &mut Process) -> anyhow::Result<()> {
         routes.iter().filter(|r| r.from == host).map(|r| &r.service).collect::<Vec<_>>(),
         routes.iter().filter(|r| r.from != host).map(|r| &r.service).collect::<Vec<_>>(),
     );
+    if cfg.tls.is_some() {
+        // Seen here as links that drop every few seconds ("TX task failed: handshake not
+        // complete": the writer finds rustls's state swapped out by the reader).
+        eprintln!(
+            "bridge {host}: warning: zenoh 1.10's TLS link reads and writes one rustls \
+             connection from two tasks at once (eclipse-zenoh/zenoh#2557): links drop and \
+             memory may be corrupted; prefer tcp/ links on a secured network until it is fixed"
+        );
+    }
     let mut ins = BTreeMap::new();
     for r in routes.iter().filter(|r| r.from != host) {
         ins.insert(
