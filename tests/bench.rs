@@ -4,6 +4,7 @@
 //! per tick (a count); no timing is asserted.
 
 use std::path::Path;
+use std::process::Command;
 
 use float_tests::{float, repo};
 
@@ -107,6 +108,27 @@ fn float_bench_completes_and_writes_its_files() {
     }
     assert!(writes("recorder") > 0.05, "the recorder writes the records");
     assert!(stdout.contains("per tick, from /proc"));
+    // Every system call of each stage per tick, from the traced run (`.ci/run` installs
+    // strace): each stage at least notifies the next once a tick (a count, not a timing).
+    let has_strace = Command::new("strace")
+        .arg("-V")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if has_strace {
+        let calls = bench["syscalls_per_tick"]
+            .as_table()
+            .expect("syscalls_per_tick in bench.toml");
+        for p in ["plant", "psd", "estimator", "supervisor", "actuator"] {
+            let n = calls.get(p).and_then(|v| v.as_float()).unwrap_or(0.0);
+            assert!(n > 0.5, "{p}: {n} system calls a tick ({calls:?})");
+        }
+        assert!(
+            stdout.contains("system calls per tick (strace -c"),
+            "{stdout}"
+        );
+    } else {
+        assert!(stdout.contains("system calls per tick: not counted (strace is not installed)"));
+    }
     let samples = std::fs::read_to_string(out_dir.join("samples.csv")).unwrap();
     for s in [
         "e2e",

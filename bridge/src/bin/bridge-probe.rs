@@ -255,7 +255,9 @@ fn ping(rig: &std::path::Path, host: &str, rate: f64, count: u64, wait: f64) -> 
         }
         warm -= 1;
     }
-    let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+    // Kept until the session is closed: zenoh logs on standard output, and a lock held
+    // on it while the session runs could stall zenoh's own threads.
+    let mut rtts: Vec<u128> = Vec::with_capacity(count.min(1 << 20) as usize);
     let (mut answered, mut lost) = (0u64, 0u64);
     let start = Instant::now() + period;
     for k in 0..count {
@@ -269,7 +271,7 @@ fn ping(rig: &std::path::Path, host: &str, rate: f64, count: u64, wait: f64) -> 
         while let Some(left) = deadline.checked_duration_since(Instant::now()) {
             match rx.recv_timeout(left) {
                 Ok((seq, at)) if seq == k => {
-                    writeln!(out, "rtt_ns={}", at.duration_since(sent).as_nanos())?;
+                    rtts.push(at.duration_since(sent).as_nanos());
                     got = true;
                     break;
                 }
@@ -283,7 +285,6 @@ fn ping(rig: &std::path::Path, host: &str, rate: f64, count: u64, wait: f64) -> 
             lost += 1;
         }
     }
-    out.flush()?;
     session
         .put(&done_key, vec![0u8])
         .wait()
@@ -296,6 +297,11 @@ fn ping(rig: &std::path::Path, host: &str, rate: f64, count: u64, wait: f64) -> 
     // The done message out before the session goes.
     std::thread::sleep(Duration::from_millis(200));
     let _ = session.close().wait();
+    let mut out = std::io::BufWriter::new(std::io::stdout().lock());
+    for r in rtts {
+        writeln!(out, "rtt_ns={r}")?;
+    }
+    out.flush()?;
     Ok(())
 }
 

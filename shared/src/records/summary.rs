@@ -188,6 +188,10 @@ pub struct BenchSummary {
     /// Likewise at the 99th percentile.
     #[serde(default)]
     pub e2e_over_chain_p99: f64,
+    /// Per process on this machine: every system call per tick (`strace -c` on a second,
+    /// short run of the rig; empty without strace).
+    #[serde(default)]
+    pub syscalls_per_tick: BTreeMap<String, f64>,
     /// A split rig's bridge crossings of a tick over the bare zenoh round trip of the
     /// same link (scaled to as many hops), at the median (-1: not a split bench).
     #[serde(default = "not_measured")]

@@ -11,19 +11,25 @@
 //!    plant), each hop (`sent_ns` of a stage -> `sent_ns` of the next, the next stage's
 //!    work included) and its transport part (-> the next stage took the sample), each
 //!    process's compute time and period lateness, and the cycles missed or late.
-//! 2. **Baselines**: the bare five-stage chain (`bench_peer --role chain`, a process per
+//!    Meanwhile each process's read and write system calls, bytes written and context
+//!    switches per tick are taken from its `/proc` counters (`procio.rs`).
+//! 2. **The rig again**, for a few seconds, with `strace -c` on each process: every system
+//!    call per tick (`syscalls.rs`; skipped without strace; its latencies not taken).
+//! 3. With `--split`, **the bare zenoh round trip** over the bridges' link (`split.rs`).
+//! 4. **Baselines**: the bare five-stage chain (`bench_peer --role chain`, a process per
 //!    stage on the rig's CPUs at its priorities, the rig's payload on each hop, its wait,
 //!    no work: what five processes in a chain can do on this host, the end to end's
 //!    reference), then a bare one-way hop (`bench_peer`) over the rig's own iceoryx2
 //!    `Pub`/`Sub` and over a Unix datagram socket, paced at the rig's rate, with the same
 //!    wait strategy, on the CPUs of the rig's hops (one pair per kind of hop in the
 //!    placement: same CPU, across CPUs, or unpinned).
-//!    Meanwhile each process's read and write system calls, bytes written and context
-//!    switches per tick are taken from its `/proc` counters (`procio.rs`).
-//! 3. **Lockstep**: the L assembly (the rig file's scenario) in `lockstep`, as the tests
+//! 5. **Lockstep**: the L assembly (the rig file's scenario) in `lockstep`, as the tests
 //!    run it; its real-time factor (simulated time / wall time, start-up included).
 //!
-//! Beside all three, a **stall detector** thread per CPU (pinned, `SCHED_FIFO` when
+//! With `--split` every run of the rig is each host's side through `float up --host`
+//! (`split.rs`: how, and how the bridge crossings are taken without a shared clock).
+//!
+//! Beside all of them, a **stall detector** thread per CPU (pinned, `SCHED_FIFO` when
 //! permitted) sleeps 1 ms in a loop and records every oversleep; an oversleep above
 //! `--stall-us` is a host stall, and a late or missed cycle (or a tail sample) that
 //! overlaps one is attributed to the host. Each CPU's busy and steal time of `/proc/stat`
@@ -32,12 +38,14 @@
 //! The folder gets: `summary.csv` (the printed table), `samples.csv` (every raw sample,
 //! `series,ns`), `ticks.csv` (the joined per-tick records), `detector.csv` (every
 //! oversleep), `stalls.csv`, `bench.toml` (the key figures), `report.txt` (the printed
-//! report), `latency_cdf.svg/png`, the
-//! baselines' raw CSV files, and the run folders `rig/` and `lockstep/`.
+//! report), `latency_cdf.svg/png`, the baselines' raw CSV files, `strace/` (the traced
+//! run's summaries), `zenoh_rtt.csv` (split), and the run folders `rig/`, `traced/` and
+//! `lockstep/` (split: a folder per host in each).
 //!
 //! The run's phases are here ([`run`]); [`prepare`](fn@prepare) and the derived rig files in
 //! `prepare.rs`, the stall detector in `stalls.rs`, the statistics in `stats.rs`, the
-//! baselines in `baselines.rs`, and the printed report and the files in `report.rs`.
+//! baselines in `baselines.rs`, the traced run in `syscalls.rs`, the split rig in
+//! `split.rs`, and the printed report and the files in `report.rs`.
 //!
 //! [`TickRecord`]: float_shared::rig::timing::TickRecord
 
@@ -49,6 +57,7 @@ mod report;
 pub mod split;
 mod stalls;
 mod stats;
+mod syscalls;
 
 pub use prepare::prepare;
 
@@ -137,6 +146,8 @@ struct Phases {
     io: BTreeMap<String, PerTick>,
     /// With `--split`: the bare zenoh round trips over the link.
     zenoh: Option<Series>,
+    /// Every system call per tick of each process, from a traced run (none: no strace).
+    syscalls: Option<syscalls::SyscallCounts>,
 }
 
 /// Everything the report shows: the phases' figures joined with the detector's stalls.
@@ -163,6 +174,8 @@ struct Results {
     io: BTreeMap<String, PerTick>,
     /// With `--split`: the bare zenoh round trips over the link.
     zenoh: Option<Series>,
+    /// Every system call per tick of each process, from a traced run (none: no strace).
+    syscalls: Option<syscalls::SyscallCounts>,
 }
 
 /// Runs the bench; returns the folder it wrote.
@@ -201,6 +214,7 @@ fn run_phases(
     segs: &mut Vec<Segment>,
 ) -> Result<Phases> {
     let (outcome, ticks, io) = run_rig(pr, dir, rt_rig, segs)?;
+    let syscalls = run_traced(pr, dir, rt_rig, segs)?;
     let zenoh = match &pr.split {
         Some(plan) => Some(run_zenoh(pr, plan, dir, rt_rig, base_s, segs)?),
         None => None,
@@ -216,6 +230,7 @@ fn run_phases(
         lockstep,
         io,
         zenoh,
+        syscalls,
     })
 }
 
@@ -234,55 +249,79 @@ fn run_rig(
     // Start-up (about 0.3 s here), warm-up and the duration measured; a split rig's
     // plant starts once the bridges have joined (about a second between namespaces).
     let join_slack = if pr.split.is_some() { 5.0 } else { 0.0 };
+    let (expect, settle) = expected_processes(pr);
     let max_wall = Duration::from_secs_f64(
         o.duration + (WARMUP_TICKS + 5) as f64 / pr.rate + 2.0 + join_slack,
     );
-    let (expect, settle) = match &pr.split {
-        // The probe knows a process by its program's name: the bridges share one.
-        Some(_) => {
-            let list = pr.rig.process_list();
-            let programs: std::collections::BTreeSet<&str> =
-                list.iter().map(|e| e.command.as_str()).collect();
-            (programs.len(), 1.0 + join_slack)
-        }
-        None => (float_shared::rig::PIPELINE.len() + 1, 1.0),
-    };
     let probe = IoProbe::start(
         std::fs::canonicalize(rt_rig)?,
         expect,
-        Duration::from_secs_f64(settle),
+        settle,
         Duration::from_secs_f64((o.duration * 0.8).max(0.2)),
         pr.rate,
     );
-    let (outcome, records) = segment("rig", segs, || -> Result<_> {
-        match &pr.split {
-            Some(plan) => {
-                let (oc, folders) =
-                    split::run_up(plan, rt_rig, &rig_dir, max_wall, join_timeout(pr))?;
-                // The recorder writes every stage's tick records where it runs.
-                let host = recorder_host(pr).unwrap_or_else(|| plan.hosts[0].clone());
-                Ok((oc, folders[&host].clone()))
-            }
-            None => {
-                let (_, oc) = up::up(
-                    rt_rig,
-                    &UpOptions {
-                        out: Some(rig_dir.clone()),
-                        max_wall: Some(max_wall),
-                        quiet: true,
-                        ..Default::default()
-                    },
-                )?;
-                Ok((oc, rig_dir.clone()))
-            }
-        }
-    })?;
+    let launch = Launch::of(pr);
+    let (outcome, records) = segment("rig", segs, || launch.run(rt_rig, &rig_dir, max_wall))?;
     let io = probe.finish();
     if outcome == Outcome::Interrupted {
         bail!("interrupted");
     }
     let ticks = read_ticks(&records)?;
     Ok((outcome, ticks, io))
+}
+
+/// How many of the rig's programs the `/proc` probes should find on this machine, and
+/// how long after they appear the rig has settled (a split rig's plant starts once the
+/// bridges have joined).
+fn expected_processes(pr: &Prepared) -> (usize, Duration) {
+    match &pr.split {
+        // The probes know a process by its program's name: the bridges share one.
+        Some(_) => {
+            let list = pr.rig.process_list();
+            let programs: std::collections::BTreeSet<&str> =
+                list.iter().map(|e| e.command.as_str()).collect();
+            (programs.len(), Duration::from_secs(6))
+        }
+        None => (
+            float_shared::rig::PIPELINE.len() + 1,
+            Duration::from_secs(1),
+        ),
+    }
+}
+
+/// Phase 1a: the rig again, briefly, with `strace -c` on each of its processes here:
+/// every system call per tick (none if strace is not installed).
+fn run_traced(
+    pr: &Prepared,
+    dir: &Path,
+    rt_rig: &Path,
+    segs: &mut Vec<Segment>,
+) -> Result<Option<syscalls::SyscallCounts>> {
+    if !syscalls::available() {
+        say!("  system calls per tick: not counted (strace is not installed)");
+        return Ok(None);
+    }
+    say!("  the rig again under strace -c, for its system calls ...");
+    let (expect, settle) = expected_processes(pr);
+    let max_wall = settle + Duration::from_secs_f64(syscalls::WINDOW_S + 3.0);
+    let (rig, run_dir) = (rt_rig.to_path_buf(), dir.join("traced"));
+    let launch = Launch::of(pr);
+    let counts = segment("traced", segs, || {
+        syscalls::count(
+            &std::fs::canonicalize(rt_rig)?,
+            &dir.join("strace"),
+            expect,
+            settle,
+            pr.rate,
+            move || {
+                if launch.run(&rig, &run_dir, max_wall)?.0 == Outcome::Interrupted {
+                    bail!("interrupted");
+                }
+                Ok(())
+            },
+        )
+    })?;
+    Ok(Some(counts))
 }
 
 /// How long a split rig's bridges wait for each other (`[bridge] join_timeout_s`).
@@ -325,29 +364,9 @@ fn run_lockstep(
         say!("  lockstep L assembly ...");
         let lk_dir = dir.join("lockstep");
         let limit = Duration::from_secs(600);
-        let (oc, summary_dir) = segment("lockstep", segs, || -> Result<_> {
-            match &pr.split {
-                // The recorder's host's summary has the simulated time.
-                Some(plan) => {
-                    let (oc, folders) =
-                        split::run_up(plan, lk_rig, &lk_dir, limit, join_timeout(pr))?;
-                    let host = recorder_host(pr).unwrap_or_else(|| plan.hosts[0].clone());
-                    Ok((oc, folders[&host].clone()))
-                }
-                None => {
-                    let (_, oc) = up::up(
-                        lk_rig,
-                        &UpOptions {
-                            out: Some(lk_dir.clone()),
-                            max_wall: Some(limit),
-                            quiet: true,
-                            ..Default::default()
-                        },
-                    )?;
-                    Ok((oc, lk_dir.clone()))
-                }
-            }
-        })?;
+        // The recorder's summary has the simulated time.
+        let launch = Launch::of(pr);
+        let (oc, summary_dir) = segment("lockstep", segs, || launch.run(lk_rig, &lk_dir, limit))?;
         if oc == Outcome::Interrupted {
             bail!("interrupted");
         }
@@ -356,13 +375,40 @@ fn run_lockstep(
     Ok(lockstep)
 }
 
-/// The host of the rig's recorder, if it has one.
-fn recorder_host(pr: &Prepared) -> Option<String> {
-    pr.rig
-        .process_list()
-        .into_iter()
-        .find(|e| e.role == float_shared::rig::processes::Role::Recorder)
-        .map(|e| e.host)
+/// Where a run of the rig goes: `float up` on this host, or each host's side of a split
+/// rig (its plan and the bridges' join timeout).
+#[derive(Clone)]
+struct Launch(Option<(split::SplitPlan, Duration)>);
+
+impl Launch {
+    /// The bench's way of running its rig.
+    fn of(pr: &Prepared) -> Self {
+        Self(pr.split.clone().map(|p| (p, join_timeout(pr))))
+    }
+
+    /// Runs `rig` into `out` for at most `max_wall`; how it ended and the recorder's run
+    /// folder (where every stage's tick records and the summary with the simulated time
+    /// are).
+    fn run(&self, rig: &Path, out: &Path, max_wall: Duration) -> Result<(Outcome, PathBuf)> {
+        match &self.0 {
+            Some((plan, join)) => {
+                let (oc, folders) = split::run_up(plan, rig, out, max_wall, *join)?;
+                Ok((oc, folders[&plan.recorder_host].clone()))
+            }
+            None => {
+                let (_, oc) = up::up(
+                    rig,
+                    &UpOptions {
+                        out: Some(out.to_path_buf()),
+                        max_wall: Some(max_wall),
+                        quiet: true,
+                        ..Default::default()
+                    },
+                )?;
+                Ok((oc, out.to_path_buf()))
+            }
+        }
+    }
 }
 
 /// A run folder's `summary.toml`.
@@ -387,6 +433,13 @@ fn judge(
     let count = (o.duration * pr.rate).round().max(1.0) as u64;
     let first = first_measured(&phases.ticks, pr.split.is_some());
     let mut rf = rig_figures(phases.ticks, first, count, pr.rig.period_ns(), &st);
+    if (rf.ticks.len() as u64) < count {
+        say!(
+            "  note: {} of the {count} ticks of the duration were run and measured (from tick \
+             {first}); see the rig's run folder",
+            rf.ticks.len()
+        );
+    }
     if let Some(plan) = &pr.split {
         let crossing = split::crossing_series(&rf.ticks, &plan.crosses);
         rf.series.push(crossing);
@@ -403,5 +456,6 @@ fn judge(
         st,
         io: phases.io,
         zenoh: phases.zenoh,
+        syscalls: phases.syscalls,
     }
 }

@@ -51,7 +51,7 @@ fn counters(pid: u32) -> Option<Counters> {
 }
 
 /// The processes whose command line has `--rig <rig>`, by the name of their binary.
-fn rig_processes(rig: &Path) -> BTreeMap<String, u32> {
+pub(super) fn rig_processes(rig: &Path) -> BTreeMap<String, u32> {
     let rig = rig.to_string_lossy();
     let mut out = BTreeMap::new();
     let Ok(dir) = std::fs::read_dir("/proc") else {

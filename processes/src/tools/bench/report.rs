@@ -143,6 +143,7 @@ pub(super) fn write_report(pr: &Prepared, dir: &Path, r: &Results) -> Result<()>
     write_cycles(&mut out, pr, r, &cycles)?;
     write_host_stalls(&mut out, pr, r)?;
     write_kernel(&mut out, r)?;
+    write_syscalls(&mut out, r)?;
     let rtf = write_lockstep(&mut out, pr, r)?;
     print!("{out}");
     std::fs::write(dir.join("summary.csv"), &csv)?;
@@ -153,8 +154,18 @@ pub(super) fn write_report(pr: &Prepared, dir: &Path, r: &Results) -> Result<()>
     plot_latency_cdf(dir, pr, r)?;
     say!(
         "\nwrote {} (summary.csv, samples.csv, ticks.csv, detector.csv, stalls.csv, bench.toml, \
-         latency_cdf.svg/png; run folders rig/{})",
+         latency_cdf.svg/png{}; run folders rig/{}{})",
         dir.display(),
+        if r.syscalls.is_some() {
+            ", strace/"
+        } else {
+            ""
+        },
+        if r.syscalls.is_some() {
+            ", traced/"
+        } else {
+            ""
+        },
         if r.lockstep.is_some() {
             ", lockstep/"
         } else {
@@ -599,6 +610,16 @@ fn write_bench_toml(dir: &Path, pr: &Prepared, r: &Results, c: &Cycles, rtf: f64
         per_tick: r.io.clone(),
         e2e_over_chain_p50: ratio(0.5),
         e2e_over_chain_p99: ratio(0.99),
+        syscalls_per_tick: r
+            .syscalls
+            .as_ref()
+            .map(|c| {
+                c.per_process
+                    .iter()
+                    .map(|(n, v)| (n.clone(), v.total))
+                    .collect()
+            })
+            .unwrap_or_default(),
         bridge_over_zenoh_p50: bridge_ratio(0.5),
         bridge_over_zenoh_p99: bridge_ratio(0.99),
     };
@@ -639,6 +660,34 @@ per tick, from /proc (read/write: the read- and write-family system calls, file 
             t.voluntary_switches,
             t.involuntary_switches
         )?;
+    }
+    Ok(())
+}
+
+/// Every system call per tick of each process, from the traced run.
+fn write_syscalls(out: &mut String, r: &Results) -> Result<()> {
+    let Some(c) = &r.syscalls else {
+        writeln!(
+            out,
+            "\nsystem calls per tick: not counted (strace is not installed)"
+        )?;
+        return Ok(());
+    };
+    writeln!(
+        out,
+        "\nsystem calls per tick (strace -c -f on each process, the rig run again for {:.0} \
+         ticks; traced, so slowed: counts, not times):",
+        c.ticks
+    )?;
+    writeln!(out, "  {:<11} {:>7}  of which", "process", "calls")?;
+    for (name, calls) in &c.per_process {
+        let top: Vec<String> = calls
+            .each
+            .iter()
+            .take(6)
+            .map(|(n, v)| format!("{n} {v:.2}"))
+            .collect();
+        writeln!(out, "  {name:<11} {:>7.2}  {}", calls.total, top.join(", "))?;
     }
     Ok(())
 }

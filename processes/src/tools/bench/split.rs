@@ -58,6 +58,8 @@ pub struct SplitPlan {
     /// Per hop of the ring (stage i -> i + 1, the last back to the plant): whether it
     /// crosses between hosts.
     pub crosses: [bool; 5],
+    /// The recorder's host (where every stage's tick records are written).
+    pub recorder_host: String,
 }
 
 impl SplitPlan {
@@ -66,9 +68,11 @@ impl SplitPlan {
         self.crosses.iter().filter(|c| **c).count()
     }
 
-    /// The plant's host (the ping's).
-    fn boundary_host(&self) -> &str {
-        &self.stage_host[0]
+    /// The two ends of the first hop that crosses (the ping's host, the pong's): on the
+    /// shipped split, the plant's and the PSD acquisition's.
+    fn probe_hosts(&self) -> (&str, &str) {
+        let i = self.crosses.iter().position(|c| *c).unwrap_or(0);
+        (&self.stage_host[i], &self.stage_host[(i + 1) % 5])
     }
 }
 
@@ -106,6 +110,13 @@ pub(super) fn plan(
         stage_host[i] = e.host.clone();
     }
     let crosses: [bool; 5] = std::array::from_fn(|i| stage_host[i] != stage_host[(i + 1) % 5]);
+    let recorder_host = list
+        .iter()
+        .find(|e| e.role == Role::Recorder)
+        .map(|e| e.host.clone())
+        .ok_or_else(|| {
+            format!("--split: {file} has no recorder: the bench reads the tick records it writes")
+        })?;
     if !crosses.iter().any(|c| *c) {
         return Err(format!(
             "--split: in {file} the whole chain is on host {:?}: no tick crosses a bridge",
@@ -118,7 +129,7 @@ pub(super) fn plan(
         .filter(|h| list.iter().any(|e| &e.host == *h))
         .cloned()
         .collect();
-    // The plant's host first: its side is started first and stopped last.
+    // The plant's host first: its side is started first.
     hosts.sort_by_key(|h| *h != stage_host[0]);
     let mut map = BTreeMap::new();
     for (h, c) in via {
@@ -137,6 +148,7 @@ pub(super) fn plan(
         via: map,
         stage_host,
         crosses,
+        recorder_host,
     })
 }
 
@@ -173,22 +185,28 @@ fn spawn_logged(mut c: Command, log: &Path, what: &str) -> Result<Child> {
     c.spawn().with_context(|| format!("starting {what}"))
 }
 
-/// Waits for all `children` until `limit`; on Ctrl-C or past the limit they get SIGTERM,
-/// then, 10 s later, SIGKILL. Returns whether it was interrupted.
-fn wait_all(children: &mut [(String, Child)], limit: Duration) -> bool {
+/// Waits for all `children` until `limit`, and at most `grace` after the first of them
+/// ended (a side that died leaves the others nothing to do); on Ctrl-C or past either
+/// they get SIGTERM, then, 10 s later, SIGKILL. Returns whether the bench was
+/// interrupted.
+fn wait_all(children: &mut [(String, Child)], limit: Duration, grace: Duration) -> bool {
     let t0 = Instant::now();
+    let mut first_end: Option<Instant> = None;
     let mut termed: Option<Instant> = None;
-    let mut interrupted = false;
     loop {
         let running = children
             .iter_mut()
-            .filter_map(|(_, c)| matches!(c.try_wait(), Ok(None)).then_some(()))
+            .map(|(_, c)| c.try_wait())
+            .filter(|r| matches!(r, Ok(None)))
             .count();
         if running == 0 {
-            return interrupted;
+            return termination_requested();
         }
-        if termed.is_none() && (termination_requested() || t0.elapsed() > limit) {
-            interrupted = termination_requested();
+        if running < children.len() && first_end.is_none() {
+            first_end = Some(Instant::now());
+        }
+        let over = t0.elapsed() > limit || first_end.is_some_and(|t| t.elapsed() > grace);
+        if termed.is_none() && (termination_requested() || over) {
             for (_, c) in children.iter_mut() {
                 if let Ok(None) = c.try_wait() {
                     // SIGTERM: `float up` stops its processes in order and cleans up.
@@ -202,7 +220,7 @@ fn wait_all(children: &mut [(String, Child)], limit: Duration) -> bool {
                 let _ = c.kill();
                 let _ = c.wait();
             }
-            return interrupted;
+            return termination_requested();
         }
         std::thread::sleep(Duration::from_millis(50));
     }
@@ -242,16 +260,18 @@ pub(super) fn run_up(
         match spawn_logged(c, &log, &format!("host {h:?}'s side")) {
             Ok(child) => children.push((h.clone(), child)),
             Err(e) => {
-                wait_all(&mut children, Duration::ZERO);
+                wait_all(&mut children, Duration::ZERO, Duration::ZERO);
                 return Err(e);
             }
         }
         folders.insert(h.clone(), out);
     }
-    // Past the wall-time limit and the bridges' join, each side is given 30 s to stop.
+    // Past the wall-time limit and the bridges' join, each side is given 30 s to stop;
+    // once one has ended, the others the bridges' join and 30 s.
     let interrupted = wait_all(
         &mut children,
         max_wall + join_timeout + Duration::from_secs(30),
+        join_timeout + Duration::from_secs(30),
     );
     if interrupted {
         return Ok((Outcome::Interrupted, folders));
@@ -272,6 +292,12 @@ pub(super) fn run_up(
             ),
         }
     }
+    // A side the bench stopped says "interrupted": it overran, it was not Ctrl-C.
+    for o in &mut outcomes {
+        if *o == Outcome::Interrupted {
+            *o = Outcome::TimedOut;
+        }
+    }
     let outcome = outcomes
         .iter()
         .find(|o| **o != Outcome::TimedOut && **o != Outcome::Done)
@@ -281,8 +307,9 @@ pub(super) fn run_up(
     Ok((outcome, folders))
 }
 
-/// The bare zenoh round trip over the link: `bridge-probe pong` on the PSD acquisition's
-/// host, `ping` on the plant's, `count` pings at `rate`; the round trips (ns).
+/// The bare zenoh round trip over the link: `bridge-probe pong` and `ping` on the two
+/// ends of the first hop that crosses (the ping on the plant's host, the pong on the PSD
+/// acquisition's, on the shipped split), `count` pings at `rate`; the round trips (ns).
 pub(super) fn run_zenoh(
     plan: &SplitPlan,
     rig: &Path,
@@ -292,8 +319,7 @@ pub(super) fn run_zenoh(
     join_timeout: Duration,
 ) -> Result<Series> {
     let probe = sibling("bridge-probe")?;
-    let ping_host = plan.boundary_host().to_string();
-    let pong_host = plan.stage_host[1].clone();
+    let (ping_host, pong_host) = plan.probe_hosts();
     let common = |verb: &str, host: &str| -> Vec<OsString> {
         vec![
             verb.into(),
@@ -303,15 +329,10 @@ pub(super) fn run_zenoh(
             host.into(),
         ]
     };
-    let mut pong_args = common("pong", &pong_host);
-    let serve_s = join_timeout.as_secs_f64() + count as f64 / rate + 30.0;
-    pong_args.extend(["--seconds".into(), format!("{serve_s}").into()]);
-    let pong = side_command(plan, &pong_host, &probe, &pong_args);
-    let mut rest = vec![(
-        "pong".to_string(),
-        spawn_logged(pong, &dir.join("zenoh_pong.out"), "bridge-probe pong")?,
-    )];
-    let mut ping_args = common("ping", &ping_host);
+    let run_s = join_timeout.as_secs_f64() + count as f64 / rate;
+    let mut pong_args = common("pong", pong_host);
+    pong_args.extend(["--seconds".into(), format!("{}", run_s + 30.0).into()]);
+    let mut ping_args = common("ping", ping_host);
     ping_args.extend([
         "--rate".into(),
         format!("{rate}").into(),
@@ -320,33 +341,50 @@ pub(super) fn run_zenoh(
         "--wait".into(),
         format!("{}", join_timeout.as_secs_f64()).into(),
     ]);
-    let mut ping = side_command(plan, &ping_host, &probe, &ping_args);
-    let err = std::fs::File::create(dir.join("zenoh_ping.out"))?;
-    ping.stdout(Stdio::piped()).stderr(err);
-    let result = ping
-        .spawn()
-        .context("starting bridge-probe ping")
-        .and_then(|c| c.wait_with_output().context("bridge-probe ping"));
-    // The pong stops when the ping says it is done; a failed ping leaves it to SIGTERM.
-    let failed_ping = !matches!(&result, Ok(o) if o.status.success());
-    wait_all(
-        &mut rest,
-        if failed_ping {
-            Duration::ZERO
-        } else {
-            Duration::from_secs(5)
-        },
+    let ping_log = std::fs::File::create(dir.join("zenoh_ping.out"))?;
+    let pong = side_command(plan, pong_host, &probe, &pong_args);
+    let mut probes = vec![(
+        "pong".to_string(),
+        spawn_logged(pong, &dir.join("zenoh_pong.out"), "bridge-probe pong")?,
+    )];
+    let mut ping = side_command(plan, ping_host, &probe, &ping_args);
+    ping.stdout(Stdio::piped()).stderr(ping_log);
+    let stdout = match ping.spawn().context("starting bridge-probe ping") {
+        Ok(mut c) => {
+            let out = c.stdout.take().expect("piped");
+            probes.push(("ping".to_string(), c));
+            out
+        }
+        Err(e) => {
+            wait_all(&mut probes, Duration::ZERO, Duration::ZERO);
+            return Err(e);
+        }
+    };
+    // Its output read as it comes (a full pipe would stall it) while the two are waited
+    // for: the pong stops when the ping says it is done; both are stopped past the time
+    // the pings and the link's join take, or on Ctrl-C.
+    let reader = std::thread::spawn(move || {
+        let mut stdout = stdout;
+        let mut text = String::new();
+        let _ = std::io::Read::read_to_string(&mut stdout, &mut text);
+        text
+    });
+    let interrupted = wait_all(
+        &mut probes,
+        Duration::from_secs_f64(run_s + 30.0),
+        Duration::from_secs(5),
     );
-    let out = result?;
-    if !out.status.success() {
+    let text = reader.join().unwrap_or_default();
+    if interrupted {
+        bail!("interrupted");
+    }
+    if !probes[1].1.wait().is_ok_and(|s| s.success()) {
         bail!(
-            "bridge-probe ping failed ({}); see {}",
-            out.status,
+            "bridge-probe ping failed; see {}",
             dir.join("zenoh_ping.out").display()
         );
     }
     // Its round trips are the lines `rtt_ns=N` (zenoh's log shares the output).
-    let text = String::from_utf8_lossy(&out.stdout);
     let ns = text
         .lines()
         .filter_map(|l| l.strip_prefix("rtt_ns="))
@@ -361,6 +399,12 @@ pub(super) fn run_zenoh(
         csv += &format!("{v}\n");
     }
     std::fs::write(dir.join("zenoh_rtt.csv"), csv)?;
+    if ns.is_empty() {
+        bail!(
+            "none of the {count} pings was answered within its period; see {}",
+            dir.join("zenoh_ping.out").display()
+        );
+    }
     say!(
         "  bare zenoh round trip: {} of {count} pings answered within their period",
         ns.len()
@@ -389,7 +433,7 @@ pub(super) fn crossing_series(ticks: &[Tick], crosses: &[bool; 5]) -> Series {
             if *c {
                 continue;
             }
-            let from = t.r[i].map_or(0, |r| r.sent_ns);
+            let from = t.r[i].expect("every stage's record is there").sent_ns;
             let to = if i == 4 {
                 p.recv_ns
             } else {
