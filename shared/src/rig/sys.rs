@@ -1,5 +1,5 @@
 //! The operating system calls of the rig, through `libc`: the monotonic clock, the
-//! termination flag set by SIGINT and SIGTERM, dying with the parent, CPU affinity,
+//! termination flag set by SIGINT, SIGTERM and SIGHUP, dying with the parent, CPU affinity,
 //! `SCHED_FIFO` and locked memory, a thread's scheduler statistics, and signals to other
 //! processes.
 //!
@@ -67,10 +67,11 @@ extern "C" fn on_signal(_sig: libc::c_int) {
     TERMINATE.store(true, Ordering::SeqCst);
 }
 
-/// Installs handlers for SIGINT and SIGTERM that set the termination flag (and nothing
-/// else: the process stops at its next check of [`termination_requested`]).
+/// Installs handlers for SIGINT, SIGTERM and SIGHUP (its terminal gone, as when an `ssh
+/// -tt` session is closed) that set the termination flag (and nothing else: the process
+/// stops at its next check of [`termination_requested`]).
 pub fn install_termination_handler() {
-    for sig in [libc::SIGINT, libc::SIGTERM] {
+    for sig in [libc::SIGINT, libc::SIGTERM, libc::SIGHUP] {
         // SAFETY: the handler only stores to an atomic, which is async-signal-safe; the
         // sigaction struct is fully initialised (zeroed, then the handler and flags set).
         // SA_RESTART is not set, so a blocking wait returns EINTR and the caller sees the
@@ -84,7 +85,7 @@ pub fn install_termination_handler() {
     }
 }
 
-/// Whether SIGINT or SIGTERM was received.
+/// Whether SIGINT, SIGTERM or SIGHUP was received.
 pub fn termination_requested() -> bool {
     TERMINATE.load(Ordering::SeqCst)
 }
