@@ -160,8 +160,8 @@ pub enum Take {
     /// Every sample, in order (a stage of the pipeline: no tick skipped); samples not
     /// newer than the last are dropped (counted stale), missing ticks counted as gaps.
     Each,
-    /// The newest sample only, whatever its tick: the body judges the sequence (the
-    /// actuator: a tick it is late for is over, a tick that goes back restarts its clock).
+    /// The newest sample only, whatever its tick: the body judges the sequence (a tick
+    /// it is late for is over, a tick that goes back restarts its clock).
     Newest,
 }
 

@@ -291,68 +291,170 @@ impl ActuatorOutputs {
 }
 
 /// The actuator process's cycle: its input-selection rule (how long the command of a
-/// tick is awaited, when the wait is over) around [`Actuator`].
+/// tick is awaited, when the wait is over, when to look for the next tick) around
+/// [`Actuator`].
 ///
-/// The hardware tick drives it: for each encoder frame (tick k) the process offers the
-/// supervisor commands that come ([`ActuatorStage::offer`]) until the command of tick k
-/// is there, the stream has ended, or [`ActuatorStage::command_wait`] has passed; then
+/// The hardware tick drives it, but the process does not wake on each encoder frame:
+/// it reads them without a listener (the plant makes no system call for it) and sleeps on
+/// the supervisor's commands, since the command of tick k comes after frame k. Every
+/// frame it finds ([`ActuatorStage::frame_seen`]) is a tick to answer: it offers the
+/// commands that come ([`ActuatorStage::offer`]) until the command of that tick is there,
+/// the stream has ended, or [`ActuatorStage::command_deadline`] has passed; then
 /// [`ActuatorStage::step`] gives the tick's outputs.
+///
+/// While commands come in time ([`ActuatorStage::expects_command`]) it sleeps on them,
+/// and looks for the next frame without its command only when that command is overdue
+/// ([`ActuatorStage::look_by`]: realtime, a period after the last frame was seen plus
+/// the command wait; lockstep, the command wait): a frame found by that look has waited
+/// for its command already, and is answered at once. After a miss, before the first
+/// command and after the last, and while a command waits for its frame, it sleeps on the
+/// frames instead (their listener is kept for this; while it is not waited on, iceoryx2
+/// sends it nothing past the first notification), so a tick without a command is
+/// answered the command wait after its frame, as when every frame woke it.
 #[derive(Debug, Clone)]
 pub struct ActuatorStage {
     /// The actuator.
     pub actuator: Actuator,
     wait: std::time::Duration,
+    /// The control period, for the next look in realtime (none in lockstep: the pipeline
+    /// sets the pace).
+    period: Option<std::time::Duration>,
     /// The supervisor ended its stream (it stopped): no command is awaited until one
     /// comes again.
     ended: bool,
+    /// The last tick's command came in time: the next is expected.
+    live: bool,
+    /// When the frame being answered (or last answered) was seen, as far as its command's
+    /// deadline goes.
+    seen: Option<std::time::Instant>,
+    /// The newest tick awaited when a command (not an end of stream) of that tick or a
+    /// later one was offered, whatever its verdict: such a command, even one rejected,
+    /// ends the wait for that tick (and only for it).
+    offered: Option<u64>,
+    /// The tick last awaited (a lower one: the hardware's clock went back).
+    awaiting: Option<u64>,
+    /// A command was taken before its tick's frame was seen: the frames are waited on.
+    early: bool,
+    /// When the last look asked for was due.
+    due: Option<std::time::Instant>,
     was_safe: bool,
 }
 
 impl ActuatorStage {
     /// The stage of `actuator` on a rig with `clock`: in lockstep the pipeline sets the
     /// pace and a command is awaited up to a quarter of the lockstep timeout; in realtime
-    /// a command later than half a period is late.
+    /// a command more than half a period after its frame was seen is late.
     pub fn new(
         actuator: Actuator,
         clock: float_shared::rig::Clock,
         lockstep_timeout_ms: f64,
     ) -> Self {
-        let wait = match clock {
-            float_shared::rig::Clock::Lockstep => {
-                std::time::Duration::from_millis(lockstep_timeout_ms as u64 / 4)
-            }
-            float_shared::rig::Clock::Realtime => {
-                std::time::Duration::from_nanos(u64::from(actuator.period_ns()) / 2)
-            }
+        let period = std::time::Duration::from_nanos(u64::from(actuator.period_ns()));
+        let (wait, period) = match clock {
+            float_shared::rig::Clock::Lockstep => (
+                std::time::Duration::from_millis(lockstep_timeout_ms as u64 / 4),
+                None,
+            ),
+            float_shared::rig::Clock::Realtime => (period / 2, Some(period)),
         };
         Self {
             actuator,
             wait,
+            period,
             ended: false,
+            live: false,
+            seen: None,
+            offered: None,
+            awaiting: None,
+            early: false,
+            due: None,
             was_safe: true,
         }
     }
 
-    /// How long the command of a tick is awaited.
+    /// How long the command of a tick is awaited after its frame was seen.
     pub fn command_wait(&self) -> std::time::Duration {
         self.wait
     }
 
-    /// Takes the commands that came while tick `tick`'s is awaited (oldest first).
+    /// Whether the next command is expected (the last came in time, none is waiting for
+    /// its frame): then the process sleeps on the commands, else on the frames.
+    pub fn expects_command(&self) -> bool {
+        self.live && !self.early
+    }
+
+    /// A frame (a tick to answer) was found at `now`. Found by a look that was due (its
+    /// command overdue), it counts as seen a command wait before the look, so it is
+    /// answered at once.
+    pub fn frame_seen(&mut self, now: std::time::Instant) {
+        self.seen = Some(match self.due {
+            Some(due) if self.live && now >= due => due.checked_sub(self.wait).unwrap_or(now),
+            _ => now,
+        });
+        self.due = None;
+        self.early = false;
+    }
+
+    /// Until when the command of the frame being answered is awaited.
+    pub fn command_deadline(&self, now: std::time::Instant) -> std::time::Instant {
+        self.seen.map_or(now, |s| s + self.wait)
+    }
+
+    /// While a command is expected, when the frames are to be looked at for a tick
+    /// whose command is overdue (`now`: the time of asking), kept as the look's due time;
+    /// `None` when none is expected (the frames wake the process).
+    pub fn look_by(&mut self, now: std::time::Instant) -> Option<std::time::Instant> {
+        let due = match (self.expects_command(), self.period, self.seen) {
+            // The next frame a period after the last, its command within the wait; past
+            // that with no frame (the hardware stopped), no look is due any more.
+            (true, Some(period), Some(seen)) => {
+                Some(seen + period + self.wait).filter(|t| *t > now)
+            }
+            (true, None, _) => Some(now + self.wait),
+            _ => None,
+        };
+        if due.is_none() {
+            self.live = false;
+        }
+        self.due = due;
+        due
+    }
+
+    /// Takes the commands that came while tick `tick`'s is awaited (oldest first):
+    /// whether that command is there (it may have come before its frame was seen).
     pub fn offer(&mut self, commands: &[SupervisorCommand], tick: u64) -> Awaited {
-        let mut got = false;
+        if self.awaiting.is_some_and(|a| tick < a) {
+            // The hardware's clock went back: what was offered is of the old count.
+            self.offered = None;
+        }
+        self.awaiting = Some(tick);
         for c in commands {
             self.actuator.on_command(c, tick);
             self.ended = c.end == 1;
-            got |= c.stamp.tick >= tick && !self.ended;
+            if !self.ended {
+                self.offered = self.offered.max(Some(c.stamp.tick.min(tick)));
+            }
         }
-        if got {
+        if self.offered.is_some_and(|t| t >= tick) {
             Awaited::Command
         } else if self.ended {
             Awaited::Ended
         } else {
             Awaited::Pending
         }
+    }
+
+    /// Takes commands that came before the frame of the tick they are for (`tick`, the one
+    /// after the last answered): offered for it, and the frames waited on until it shows.
+    pub fn take_early(&mut self, commands: &[SupervisorCommand], tick: u64) {
+        self.offer(commands, tick);
+        self.early = true;
+    }
+
+    /// The wait for a tick's command ended so: while commands come in time the next is
+    /// expected; after a miss, an end or before the first, the frames are polled.
+    pub fn waited(&mut self, a: Awaited) {
+        self.live = a == Awaited::Command;
     }
 
     /// What the hardware gets when the actuator stops: closed valves and held joints for
@@ -416,6 +518,90 @@ mod tests {
 
     pub(super) fn stamp(tick: u64) -> Stamp {
         Stamp::of_tick(tick, 10_000_000)
+    }
+
+    #[test]
+    fn a_command_ends_the_wait_of_its_tick_only_even_if_it_came_before_its_frame() {
+        use super::{ActuatorStage, Awaited};
+        use float_shared::rig::Clock;
+        let mut st = ActuatorStage::new(act(Modulation::Pwm), Clock::Realtime, 1000.0);
+        // Taken while tick 5 is awaited next, before its frame was seen.
+        assert_eq!(st.offer(&[cmd(5, 0.5)], 5), Awaited::Command);
+        assert_eq!(
+            st.offer(&[], 5),
+            Awaited::Command,
+            "it is still there for tick 5"
+        );
+        assert_eq!(st.offer(&[], 6), Awaited::Pending, "not for tick 6");
+        // A command far in the future is rejected and ends only the wait it came in.
+        let far = cmd(50, 0.5);
+        assert_eq!(st.offer(&[far], 6), Awaited::Command);
+        assert_eq!(st.offer(&[], 7), Awaited::Pending);
+        // An older command does not end the wait; the end of the stream does.
+        assert_eq!(st.offer(&[cmd(6, 0.5)], 7), Awaited::Pending);
+        let end = SupervisorCommand {
+            end: 1,
+            ..cmd(7, 0.0)
+        };
+        assert_eq!(st.offer(&[end], 7), Awaited::Ended);
+    }
+
+    #[test]
+    fn the_next_look_is_due_when_the_next_command_is_overdue_and_frames_wake_it_otherwise() {
+        use super::{ActuatorStage, Awaited};
+        use float_shared::rig::Clock;
+        use std::time::{Duration, Instant};
+        let mut st = ActuatorStage::new(act(Modulation::Pwm), Clock::Realtime, 1000.0);
+        let (t0, ms) = (Instant::now(), Duration::from_millis(1));
+        // Before the first command: no command expected, the frames wake it.
+        assert!(!st.expects_command());
+        assert_eq!(st.look_by(t0), None);
+        st.frame_seen(t0);
+        assert_eq!(st.command_deadline(t0), t0 + 5 * ms);
+        st.waited(Awaited::Command);
+        // In time: the next frame is due a period after this one, its command within the
+        // wait; no look before.
+        assert!(st.expects_command());
+        assert_eq!(st.look_by(t0 + 2 * ms), Some(t0 + 15 * ms));
+        // A frame found (by a command's wake-up) before that: its own wait.
+        st.frame_seen(t0 + 11 * ms);
+        assert_eq!(st.command_deadline(t0 + 11 * ms), t0 + 16 * ms);
+        st.waited(Awaited::Command);
+        // Found by the due look, its command overdue: answered at once.
+        let due = st.look_by(t0 + 12 * ms).unwrap();
+        assert_eq!(due, t0 + 26 * ms);
+        st.frame_seen(due);
+        assert_eq!(st.command_deadline(due), due);
+        // Overdue with no frame (the hardware stopped): the frames wake it from then on.
+        assert_eq!(st.look_by(t0 + 40 * ms), None);
+        assert!(!st.expects_command());
+        // A miss, or a command before its frame: the frames wake it.
+        st.waited(Awaited::Command);
+        st.waited(Awaited::Pending);
+        assert!(!st.expects_command());
+        st.waited(Awaited::Command);
+        st.take_early(&[cmd(7, 0.5)], 7);
+        assert!(!st.expects_command());
+        st.frame_seen(t0 + 50 * ms);
+        assert!(st.expects_command());
+        // Lockstep: the pipeline sets the pace; the wait is a quarter of the timeout.
+        let mut ls = ActuatorStage::new(act(Modulation::Pwm), Clock::Lockstep, 1000.0);
+        assert_eq!(ls.command_wait(), 250 * ms);
+        ls.waited(Awaited::Command);
+        assert_eq!(ls.look_by(t0), Some(t0 + 250 * ms));
+        ls.waited(Awaited::Ended);
+        assert_eq!(ls.look_by(t0), None);
+    }
+
+    #[test]
+    fn a_clock_that_goes_back_forgets_the_commands_of_the_old_count() {
+        use super::{ActuatorStage, Awaited};
+        use float_shared::rig::Clock;
+        let mut st = ActuatorStage::new(act(Modulation::Pwm), Clock::Lockstep, 1000.0);
+        assert_eq!(st.offer(&[cmd(100, 0.5)], 100), Awaited::Command);
+        // The driver restarted, counting from 0: tick 3 has no command yet.
+        assert_eq!(st.offer(&[], 3), Awaited::Pending);
+        assert_eq!(st.offer(&[cmd(3, 0.5)], 3), Awaited::Command);
     }
 
     #[test]
