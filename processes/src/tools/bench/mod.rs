@@ -198,6 +198,9 @@ pub fn run(pr: &Prepared) -> Result<PathBuf> {
     let mut segs = Vec::new();
     let phases = run_phases(pr, &dir, &rt_rig, &lk_rig, &kinds, base_s, &mut segs);
     let logs = detectors.finish();
+    // The baselines' nodes ran in the rig's domain: its management segment goes with
+    // them, as after `float up` (the lockstep run, when there is one, did so already).
+    float_shared::rig::transport::remove_domain_management(&pr.rig.ipc);
     let results = judge(pr, phases?, kind_of, logs, segs);
     report::write_report(pr, &dir, &results)?;
     Ok(dir)
