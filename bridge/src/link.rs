@@ -180,3 +180,19 @@ fn link_config(cfg: &BridgeConfig, host: &str, rig: &RigConfig) -> Value {
         "transport": { "link": link },
     })
 }
+
+/// A publisher on `key` as the bridge puts: express (no batching delay) and blocking
+/// congestion control (a sample is never dropped for a full queue). The bench's bare
+/// zenoh hop declares its publishers here too, so it puts as the bridge does.
+pub fn publisher(
+    session: &zenoh::Session,
+    key: String,
+) -> anyhow::Result<zenoh::pubsub::Publisher<'static>> {
+    use zenoh::Wait;
+    session
+        .declare_publisher(key.clone())
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .express(true)
+        .wait()
+        .map_err(|e| anyhow!("zenoh publisher on {key}: {e}"))
+}

@@ -308,14 +308,7 @@ fn send_loop(
         layouts.push(port.layout());
         readers.push(port);
         listeners.push(node.ready_listener(&r.service)?);
-        publishers.push(
-            session
-                .declare_publisher(r.key.clone())
-                .congestion_control(zenoh::qos::CongestionControl::Block)
-                .express(true)
-                .wait()
-                .map_err(|e| anyhow!("zenoh publisher on {}: {e}", r.key))?,
-        );
+        publishers.push(link::publisher(session, r.key.clone())?);
     }
     let waitset = WaitSetBuilder::new()
         .create::<ipc::Service>()

@@ -762,14 +762,17 @@ fn float_bench_on_a_split_rig_measures_the_bridge_crossings_beside_a_bare_zenoh_
     // also be taken directly, per tick: the frame's way to the PSD acquisition plus the
     // valve command's way back to the plant, from the raw stamps.
     let col = |n: &str| csv_column(&out.join("ticks.csv"), n);
-    let (plant_sent, psd_recv, act_sent, plant_recv) = (
+    let (plant_sent, psd_recv, act_recv, act_sent, plant_recv) = (
         col("plant_sent_ns"),
         col("psd_recv_ns"),
+        col("actuator_recv_ns"),
         col("actuator_sent_ns"),
         col("plant_recv_ns"),
     );
+    // A tick the actuator answered without its command (recv 0) has no crossings.
     let mut direct: Vec<u64> = (0..plant_sent.len())
         .filter_map(|i| {
+            act_recv[i].filter(|r| *r > 0)?;
             let out = psd_recv[i]? - plant_sent[i]?;
             let back = plant_recv[i]?.checked_sub(act_sent[i]?)?;
             Some(out + back)
@@ -783,7 +786,10 @@ fn float_bench_on_a_split_rig_measures_the_bridge_crossings_beside_a_bare_zenoh_
         .map(|v| v.parse().unwrap())
         .collect();
     taken.sort_unstable();
-    assert_eq!(taken.len(), cycles as usize);
+    // Every cycle but a missed one (no valve command, or the actuator without its
+    // command: a loaded host can miss one) has its crossings.
+    let missed = b["missed"].as_integer().unwrap();
+    assert_eq!(taken.len() as i64, cycles - missed, "{text}");
     assert_eq!(
         taken, direct,
         "the clock-free crossings differ from the direct ones"

@@ -219,12 +219,7 @@ fn ping(rig: &std::path::Path, host: &str, rate: f64, count: u64, wait: f64) -> 
         })
         .wait()
         .map_err(|e| anyhow!("zenoh subscriber on {pong_key}: {e}"))?;
-    let publisher = session
-        .declare_publisher(ping_key.clone())
-        .congestion_control(zenoh::qos::CongestionControl::Block)
-        .express(true)
-        .wait()
-        .map_err(|e| anyhow!("zenoh publisher on {ping_key}: {e}"))?;
+    let publisher = link::publisher(&session, ping_key.clone())?;
     let mut payload = vec![0u8; std::mem::size_of::<PsdFrame>()];
     let mut send = |seq: u64| -> anyhow::Result<Instant> {
         payload[..8].copy_from_slice(&seq.to_le_bytes());
@@ -310,12 +305,7 @@ fn ping(rig: &std::path::Path, host: &str, rate: f64, count: u64, wait: f64) -> 
 fn pong(rig: &std::path::Path, host: &str, seconds: f64) -> anyhow::Result<()> {
     let (cfg, session) = probe_session(rig, host)?;
     let [ping_key, pong_key, done_key] = bench_keys(&cfg);
-    let publisher = session
-        .declare_publisher(pong_key.clone())
-        .congestion_control(zenoh::qos::CongestionControl::Block)
-        .express(true)
-        .wait()
-        .map_err(|e| anyhow!("zenoh publisher on {pong_key}: {e}"))?;
+    let publisher = link::publisher(&session, pong_key.clone())?;
     let (done_tx, done_rx) = mpsc::channel::<()>();
     let size = std::mem::size_of::<ValveCommand>();
     let counted = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));

@@ -255,9 +255,6 @@ fn bridge_timing(rig: &RigConfig, plan: &super::split::SplitPlan, realtime: &mut
         return;
     };
     for (i, p) in float_shared::rig::PIPELINE.iter().enumerate() {
-        let Some(_) = list.iter().find(|e| e.role == super::split::STAGE_ROLES[i]) else {
-            continue;
-        };
         let name = float_shared::wire::services::timing(p);
         let listed = services.iter().any(|v| match v {
             toml::Value::String(s) => *s == name,

@@ -38,7 +38,7 @@ use crate::say;
 use crate::tools::up::Outcome;
 
 /// The roles of the stages of `PIPELINE`, in its order.
-pub(super) const STAGE_ROLES: [Role; 5] = [
+const STAGE_ROLES: [Role; 5] = [
     Role::Boundary,
     Role::Psd,
     Role::Estimator,
