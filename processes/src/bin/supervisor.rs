@@ -3,8 +3,8 @@
 //! Wakes on each estimate and runs one cycle of [`Supervisor::step`] with the encoder
 //! frames that came (the switches), publishes its status (first: the estimator applies
 //! announced events on the next tick), its command, its membership (what a restarted
-//! estimator starts from), then lets the supervisor re-plan off the latency path, and
-//! publishes its step log (`float/sup/log`: the recorder's `events.csv`). On SIGTERM its
+//! estimator starts from), then lets the supervisor start its re-plan off the latency
+//! path (on a worker thread below the chain's priority), and publishes its step log (`float/sup/log`: the recorder's `events.csv`). On SIGTERM its
 //! last command ends the stream (hold, `end = 1`): the actuator goes safe at once.
 
 use std::process::ExitCode;
@@ -23,6 +23,7 @@ fn main() -> ExitCode {
         let membership = p.node.publisher(&topics::MEMBERSHIP)?;
         let log = p.node.publisher(&topics::STEP_LOG)?;
         let mut sup = Supervisor::new(&p.scenario, &p.rig.supervisor, p.rig.hardware.prismatic_s);
+        sup.replan_on_worker()?;
         status.send(sup.status())?;
         p.set_health(HealthState::Ready, "waiting for estimates")?;
         let (mut switches, mut reported_end) = (Vec::new(), false);
@@ -40,7 +41,7 @@ fn main() -> ExitCode {
             if let Some(m) = out.membership {
                 membership.send(m)?;
             }
-            // The command is out: the re-plan it asked for, off the latency path.
+            // The command is out: the re-plan it asked for starts on the worker.
             sup.after_command();
             if let Some(tick) = out.stale_switches {
                 p.health.stale += 1;

@@ -393,6 +393,14 @@ pub struct SupervisorConfig {
     pub replan_period_s: f64,
     /// See `replan_period_s`.
     pub replan_until_s: f64,
+    /// A re-plan started from the estimate of `t` is tracked from the first cycle at or
+    /// past `t + replan_lead_s` (s): the process runs it on a worker thread below the
+    /// chain's priority, which has this long to finish before a cycle waits for it; the
+    /// adoption time depends on the estimates only, so a lockstep run is the same however
+    /// fast the worker is. 0: the next cycle (and a tick waits for every re-plan). At
+    /// most `replan_period_s` (a re-plan is adopted before the next one starts). Default
+    /// 0.05.
+    pub replan_lead_s: f64,
     /// Damping the supervisor adds to the docked arm's joints (s): their setpoints are
     /// offset by `-dock_damping_s` times the joint rates (fitted over 0.2 s of encoder
     /// angles), i.e. the servo's stiffness times this in extra damping, so the swing the
@@ -423,6 +431,7 @@ impl Default for SupervisorConfig {
             max_rate_sigma: 0.003,
             replan_period_s: 0.5,
             replan_until_s: 0.75,
+            replan_lead_s: 0.05,
             dock_damping_s: 0.3,
             dock_corrections: 2,
             settle_degps: 0.05,
@@ -1281,6 +1290,20 @@ impl RigConfig {
             " s",
             &mut out,
         );
+        within(
+            s.replan_lead_s,
+            (0.0, 1.0),
+            "supervisor.replan_lead_s",
+            " s",
+            &mut out,
+        );
+        if s.replan_lead_s > s.replan_period_s {
+            out.push(format!(
+                "supervisor.replan_lead_s: must be at most supervisor.replan_period_s ({} s): \
+                 each re-plan would be given up for the next before it is used (got {})",
+                s.replan_period_s, s.replan_lead_s
+            ));
+        }
         within(
             s.dock_damping_s,
             (0.0, 5.0),

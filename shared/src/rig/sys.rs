@@ -284,6 +284,16 @@ pub fn set_fifo(priority: u8) -> Result<(), SysError> {
     check(r, || format!("SCHED_FIFO at priority {priority}"))
 }
 
+/// Puts the calling thread under the normal time-sharing policy (`SCHED_OTHER`), below
+/// every `SCHED_FIFO` thread: for work of a real-time process that must not delay its
+/// tick.
+pub fn set_normal() -> Result<(), SysError> {
+    let param = libc::sched_param { sched_priority: 0 };
+    // SAFETY: sched_setscheduler reads the valid parameter it is given.
+    let r = unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) };
+    check(r, || "SCHED_OTHER".into())
+}
+
 /// Locks the process's current and future memory in RAM (`mlockall`).
 pub fn lock_memory() -> Result<(), SysError> {
     // SAFETY: mlockall takes flags only.

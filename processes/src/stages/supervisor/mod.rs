@@ -40,11 +40,14 @@ mod events;
 mod hold;
 mod phase;
 mod planning;
+mod replan;
 mod settle;
 mod tracking;
 
 pub use events::LogLine;
 use phase::{DockPlan, Fix, Phase};
+use planning::Pending;
+use replan::Replanner;
 use settle::{JointRates, TwistFit};
 
 /// The supervisor.
@@ -72,10 +75,14 @@ pub struct Supervisor {
     last_cycle: Option<(f64, u64)>,
     /// Estimates rejected for a non-finite number.
     rejected: u64,
-    /// A re-plan asked for in this cycle, done by [`Supervisor::after_command`] once the
-    /// command is out: `(t, estimate, t1, dock)`.
+    /// A re-plan asked for in this cycle, started by [`Supervisor::after_command`] once
+    /// the command is out: `(t, estimate, t1, dock)`.
     deferred: Option<(f64, Estimate, f64, Option<DockPlan>)>,
-    /// Propulsion re-plans done.
+    /// Where the re-plans run.
+    replanner: Replanner,
+    /// The re-plan started and not yet adopted.
+    pending: Option<Pending>,
+    /// Propulsion re-plans started (each one's number).
     replans: u64,
     /// The last tracking error of `X_RS` (plan minus estimate), for studies.
     pub tracking_error: [f64; 3],
@@ -179,6 +186,8 @@ impl Supervisor {
             last_cycle: None,
             rejected: 0,
             deferred: None,
+            replanner: Replanner::Inline(None),
+            pending: None,
             replans: 0,
             tracking_error: [0.0; 3],
             integral: [0.0; 3],
@@ -192,7 +201,7 @@ impl Supervisor {
     /// One cycle, with its input-selection rule: the switches are those of the newest
     /// encoder frame that came (of the estimate's tick, when the hardware keeps the tick
     /// contract). Call [`Supervisor::after_command`] once the command is published: the
-    /// re-plan a cycle asks for runs there, off the latency path.
+    /// re-plan a cycle asks for starts there, off the latency path.
     pub fn step(&mut self, inputs: SupervisorInputs<'_>) -> SupervisorOutputs {
         if let Some(e) = inputs.encoders.last() {
             self.switches = *e;
@@ -243,7 +252,7 @@ impl Supervisor {
         std::mem::take(&mut self.log)
     }
 
-    /// Propulsion re-plans run so far (by [`Supervisor::after_command`]).
+    /// Propulsion re-plans started so far (by [`Supervisor::after_command`]).
     pub fn replans(&self) -> u64 {
         self.replans
     }
@@ -319,6 +328,7 @@ impl Supervisor {
         let t = est.stamp.tick_ns as f64 * 1e-9;
         let tick = est.stamp.tick;
         self.nozzles = [0.0; 8];
+        self.adopt_replan(t, est);
         self.hold_or_resume(t, tick, est);
         if !self.holding {
             // The docked fits take only estimates good enough to act on.

@@ -1,18 +1,35 @@
 //! Planning a step with the FLOAT core from the estimated state at its start
 //! ([`Supervisor::world_from`]), and re-planning the rest of a propulsion from the
-//! estimate every `replan_period_s`, off the latency path ([`Supervisor::after_command`]).
+//! estimate every `replan_period_s`, off the latency path ([`Supervisor::after_command`],
+//! `replan`).
 
 use float_shared::geom::{rotate, Pose, Twist};
 use float_shared::kinematics::{self, NJ};
 use float_shared::model::{ArmId, TableId};
-use float_shared::plan::{self, Motion, Plan};
+use float_shared::plan::{Motion, Plan};
 use float_shared::scenario::Step;
 use float_shared::wire::{set_msg, Estimate};
 use float_shared::world::{Owner, World};
 use glam::DVec2;
 
 use super::phase::{DockPlan, Phase};
+use super::replan::{Job, Replanner};
 use super::Supervisor;
+
+/// A re-plan started and not yet adopted.
+#[derive(Debug, Clone)]
+pub(super) struct Pending {
+    /// Its number.
+    pub id: u64,
+    /// The first cycle at or past this time adopts it (s).
+    pub due: f64,
+    /// The step and the end of the propulsion it is for.
+    pub step: usize,
+    /// See `step`.
+    pub t1: f64,
+    /// The docking to come, as when it started.
+    pub dock: Option<DockPlan>,
+}
 
 impl Supervisor {
     /// The world the estimate describes, with the announced membership.
@@ -44,34 +61,39 @@ impl Supervisor {
     }
 
     fn plan_step(&self, est: &Estimate, t: f64, step: &Step) -> Result<Plan, String> {
-        let w = self.world_from(est);
-        plan::run_from(
-            &self.sc.model,
-            &self.sc.settings,
-            w,
+        let job = Job {
+            world: self.world_from(est),
             t,
-            std::slice::from_ref(step),
-            self.step,
-            &mut |_| {},
-        )
-        .map_err(|e| e.to_string())
+            step: step.clone(),
+            index: self.step,
+        };
+        job.run(&self.sc.model, &self.sc.settings)
+    }
+
+    /// Runs the re-plans from now on on a worker thread under the normal scheduler (below
+    /// the chain's `SCHED_FIFO` stages) instead of inline: what the supervisor does is the
+    /// same either way (see `replan`), only a real-time tick no longer waits for a
+    /// re-plan. The process does this; in-process loops keep them inline.
+    pub fn replan_on_worker(&mut self) -> std::io::Result<()> {
+        self.replanner = Replanner::worker(self.sc.model.clone(), self.sc.settings.clone())?;
+        Ok(())
     }
 
     /// The work of this cycle that can wait until its command is out: a propulsion's
-    /// re-plan (about 1 ms, every `replan_period_s`) runs here, off the latency path; its plan is
-    /// tracked from the next cycle on. Call it after publishing the command of
-    /// [`Supervisor::update`].
+    /// re-plan (about 1 ms, every `replan_period_s`) starts here, off the latency path,
+    /// inline or on the worker; the first cycle at or past `replan_lead_s` after it
+    /// adopts its plan. Call it after publishing the command of [`Supervisor::update`].
     pub fn after_command(&mut self) {
         if let Some((t, est, t1, dock)) = self.deferred.take() {
             if matches!(self.phase, Phase::Propel { .. }) {
-                self.replan_propulsion(t, &est, t1, dock);
+                self.start_replan(t, &est, t1, dock);
             }
         }
     }
 
-    /// Re-plans the rest of the propulsion (to end at `t1`) from the estimate; keeps the
-    /// plan when that fails.
-    fn replan_propulsion(&mut self, t: f64, est: &Estimate, t1: f64, dock: Option<DockPlan>) {
+    /// Starts re-planning the rest of the propulsion (to end at `t1`) from the estimate;
+    /// a re-plan not yet adopted is given up.
+    fn start_replan(&mut self, t: f64, est: &Estimate, t1: f64, dock: Option<DockPlan>) {
         let mut step = self.steps()[self.step].clone();
         match &mut step {
             Step::PDK { duration, .. } | Step::PDR { duration, .. } | Step::P { duration, .. } => {
@@ -80,18 +102,49 @@ impl Supervisor {
             _ => {}
         }
         self.replans += 1;
-        match self.plan_step(est, t, &step) {
-            Ok(p) => {
-                if let Some(d) = &dock {
+        let job = Job {
+            world: self.world_from(est),
+            t,
+            step,
+            index: self.step,
+        };
+        self.replanner
+            .give(self.replans, job, &self.sc.model, &self.sc.settings);
+        self.pending = Some(Pending {
+            id: self.replans,
+            due: t + self.cfg.replan_lead_s,
+            step: self.step,
+            t1,
+            dock,
+        });
+    }
+
+    /// At the start of the cycle of `t`: adopts the re-plan whose lead has passed (its
+    /// plan is tracked from this cycle on), waiting for it if it is still running; keeps
+    /// the plan when the re-plan failed. A re-plan of a propulsion that has ended or moved
+    /// meanwhile (a hold) is dropped.
+    pub(super) fn adopt_replan(&mut self, t: f64, est: &Estimate) {
+        // Within a microsecond: `t` and `due` are sums of a tick period in floating point.
+        if !self.pending.as_ref().is_some_and(|p| t + 1e-6 >= p.due) {
+            return;
+        }
+        let Some(p) = self.pending.take() else {
+            return;
+        };
+        let result = self.replanner.take(p.id);
+        let current =
+            self.step == p.step && matches!(self.phase, Phase::Propel { t1, .. } if t1 == p.t1);
+        if !current {
+            return;
+        }
+        match result {
+            Ok(plan) => {
+                if let (Some(d), Phase::Propel { dock, .. }) = (&p.dock, &mut self.phase) {
                     let mut d = d.clone();
-                    d.after = p.end.clone();
-                    self.phase = Phase::Propel {
-                        t1,
-                        next_replan: t + self.cfg.replan_period_s,
-                        dock: Some(d),
-                    };
+                    d.after = plan.end.clone();
+                    *dock = Some(d);
                 }
-                self.plan = Some(p);
+                self.plan = Some(plan);
             }
             Err(e) => self.note(t, est, format!("re-plan failed, keeping the plan: {e}")),
         }
