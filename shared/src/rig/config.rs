@@ -393,14 +393,16 @@ pub struct SupervisorConfig {
     pub replan_period_s: f64,
     /// See `replan_period_s`.
     pub replan_until_s: f64,
-    /// A re-plan started from the estimate of `t` is tracked from the first cycle at or
-    /// past `t + replan_lead_s` (s): the process runs it on a worker thread below the
-    /// chain's priority, which has this long to finish before a cycle waits for it; the
-    /// adoption time depends on the estimates only, so a lockstep run is the same however
-    /// fast the worker is. 0: the next cycle (and a tick waits for every re-plan). At
-    /// most `replan_period_s` (a re-plan is adopted before the next one starts). Default
-    /// 0.05.
-    pub replan_lead_s: f64,
+    /// A plan started from the estimate of `t` (a step's, or a propulsion's re-plan) is
+    /// used from the first cycle at or past `t + plan_lead_s` (s): the process runs it on a
+    /// worker thread below the chain's priority, which has this long to finish before a
+    /// cycle waits for it. A step waits for its plan (no thrust, the joints held) and then
+    /// runs it with its times moved on by the wait, as after a hold. The time a plan is
+    /// used depends on the estimates only, so a lockstep run is the same however fast the
+    /// worker is. 0: a step plans and starts on one cycle, a re-plan is used from the next
+    /// (a tick waits for every plan). At most `replan_period_s` (a re-plan is used before
+    /// the next one starts). Default 0.05.
+    pub plan_lead_s: f64,
     /// Damping the supervisor adds to the docked arm's joints (s): their setpoints are
     /// offset by `-dock_damping_s` times the joint rates (fitted over 0.2 s of encoder
     /// angles), i.e. the servo's stiffness times this in extra damping, so the swing the
@@ -431,7 +433,7 @@ impl Default for SupervisorConfig {
             max_rate_sigma: 0.003,
             replan_period_s: 0.5,
             replan_until_s: 0.75,
-            replan_lead_s: 0.05,
+            plan_lead_s: 0.05,
             dock_damping_s: 0.3,
             dock_corrections: 2,
             settle_degps: 0.05,
@@ -1291,17 +1293,17 @@ impl RigConfig {
             &mut out,
         );
         within(
-            s.replan_lead_s,
+            s.plan_lead_s,
             (0.0, 1.0),
-            "supervisor.replan_lead_s",
+            "supervisor.plan_lead_s",
             " s",
             &mut out,
         );
-        if s.replan_lead_s > s.replan_period_s {
+        if s.plan_lead_s > s.replan_period_s {
             out.push(format!(
-                "supervisor.replan_lead_s: must be at most supervisor.replan_period_s ({} s): \
+                "supervisor.plan_lead_s: must be at most supervisor.replan_period_s ({} s): \
                  each re-plan would be given up for the next before it is used (got {})",
-                s.replan_period_s, s.replan_lead_s
+                s.replan_period_s, s.plan_lead_s
             ));
         }
         within(

@@ -119,7 +119,8 @@ impl Supervisor {
                 *t1 += held;
                 *next_replan = t;
             }
-            Phase::Start | Phase::Done | Phase::Failed(_) => {}
+            // A step waiting for its plan: the plan's times move on by all it waited.
+            Phase::Start | Phase::Planning | Phase::Done | Phase::Failed(_) => {}
         }
         if let Phase::Propel { t1, dock, .. } = self.phase.clone() {
             if t1 - t > 1.0 {

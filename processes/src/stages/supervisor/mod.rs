@@ -3,7 +3,8 @@
 //! Each step is planned with the FLOAT core (`plan::run_from`) from the estimated state
 //! at its start; propulsions are re-planned every `replan_period_s` while more than
 //! `replan_until_s` remains, so the docking pose follows the estimated drift of the
-//! target table. The plan is tracked with feedforward (the cubic's acceleration) plus PD
+//! target table. The process runs these plans on a worker thread, each used
+//! `plan_lead_s` after its estimate whatever the worker's speed (`replan`). The plan is tracked with feedforward (the cubic's acceleration) plus PD
 //! feedback on the estimated `X_RS`, allocated to the nozzles; self motions send the
 //! joint path as setpoints. Docking is done by lowering the prismatic joint at the
 //! planned docking time: the plant's latch captures when the gripper (or held part) is
@@ -18,7 +19,8 @@
 //! This file holds the [`Supervisor`] with its inputs and outputs, its constructor and
 //! accessors, and the cycle ([`Supervisor::step`], [`Supervisor::update`]); the rest is
 //! split by concern: `phase` (the phases of a step and what ends each), `planning`
-//! (planning a step from the estimate, and the re-plans of a propulsion), `docked` (the
+//! (planning a step from the estimate, and the re-plans of a propulsion), `replan` (where
+//! the plans run: inline or on the worker), `docked` (the
 //! docked table's rates measured and corrected), `settle` (the fits it relies on: the
 //! joints' rates, the table's twist), `tracking` (feedforward plus PD on the plan, allocated to the nozzles), `hold` (holding on a bad
 //! or missing estimate, and resuming the step after it), `events` (the log lines, the
@@ -60,6 +62,8 @@ pub struct Supervisor {
     /// Membership (holders, dock) as the supervisor has announced it.
     members: World,
     plan: Option<Plan>,
+    /// The time of the estimate the plan in use was made from (s).
+    plan_from: Option<f64>,
     q_set: [f64; NJ],
     qd_ff: [f64; NJ],
     prismatic: [u8; 2],
@@ -80,8 +84,10 @@ pub struct Supervisor {
     deferred: Option<(f64, Estimate, f64, Option<DockPlan>)>,
     /// Where the re-plans run.
     replanner: Replanner,
-    /// The re-plan started and not yet adopted.
+    /// The plan started and not yet adopted.
     pending: Option<Pending>,
+    /// Plans given to the replanner (each one's number).
+    jobs: u64,
     /// Propulsion re-plans started (each one's number).
     replans: u64,
     /// The last tracking error of `X_RS` (plan minus estimate), for studies.
@@ -174,6 +180,7 @@ impl Supervisor {
             q_set: members.robot.q,
             members,
             plan: None,
+            plan_from: None,
             qd_ff: [0.0; NJ],
             prismatic: [0; 2],
             gripper,
@@ -188,6 +195,7 @@ impl Supervisor {
             deferred: None,
             replanner: Replanner::Inline(None),
             pending: None,
+            jobs: 0,
             replans: 0,
             tracking_error: [0.0; 3],
             integral: [0.0; 3],
@@ -250,6 +258,12 @@ impl Supervisor {
     /// Takes the log lines written since the last call.
     pub fn take_log(&mut self) -> Vec<LogLine> {
         std::mem::take(&mut self.log)
+    }
+
+    /// The time of the estimate the plan in use was made from (s): a step's start, or its
+    /// last re-plan used. None between steps.
+    pub fn plan_from(&self) -> Option<f64> {
+        self.plan_from
     }
 
     /// Propulsion re-plans started so far (by [`Supervisor::after_command`]).
@@ -328,7 +342,7 @@ impl Supervisor {
         let t = est.stamp.tick_ns as f64 * 1e-9;
         let tick = est.stamp.tick;
         self.nozzles = [0.0; 8];
-        self.adopt_replan(t, est);
+        self.adopt_plan(t, est);
         self.hold_or_resume(t, tick, est);
         if !self.holding {
             // The docked fits take only estimates good enough to act on.

@@ -17,6 +17,9 @@ use super::Supervisor;
 pub(super) enum Phase {
     /// Plan the step at the next estimate.
     Start,
+    /// The step's plan is running (on the worker, or kept for the lead): no thrust, the
+    /// joints held, until [`Supervisor::adopt_plan`] starts the step.
+    Planning,
     /// Joint path tracking; `join` = (arm that lets go, part, joined-to part).
     SelfMotion {
         t0: f64,
@@ -96,6 +99,7 @@ impl Supervisor {
         self.note(t, est, "end");
         self.step += 1;
         self.plan = None;
+        self.plan_from = None;
         self.nozzles = [0.0; 8];
         self.qd_ff = [0.0; NJ];
         self.phase = if self.step >= self.steps().len() {
@@ -117,6 +121,7 @@ impl Supervisor {
         match phase {
             Phase::Done | Phase::Failed(_) => {}
             Phase::Start => self.start_step(t, est),
+            Phase::Planning => {}
             Phase::SelfMotion { t0, t1, join } => {
                 let Some(path) = self.plan.as_ref().and_then(|p| {
                     p.segments.iter().find_map(|s| match &s.motion {

@@ -16,19 +16,28 @@ use super::phase::{DockPlan, Phase};
 use super::replan::{Job, Replanner};
 use super::Supervisor;
 
-/// A re-plan started and not yet adopted.
+/// A plan started and not yet adopted.
 #[derive(Debug, Clone)]
 pub(super) struct Pending {
     /// Its number.
     pub id: u64,
+    /// When it started: the time of the estimate it plans from (s).
+    pub t: f64,
     /// The first cycle at or past this time adopts it (s).
     pub due: f64,
-    /// The step and the end of the propulsion it is for.
+    /// The step it is for.
     pub step: usize,
-    /// See `step`.
-    pub t1: f64,
-    /// The docking to come, as when it started.
-    pub dock: Option<DockPlan>,
+    /// What it is.
+    pub kind: Kind,
+}
+
+/// What a pending plan is for.
+#[derive(Debug, Clone)]
+pub(super) enum Kind {
+    /// The plan of the step starting (the step waits in `Phase::Planning`).
+    Start,
+    /// A re-plan of the propulsion ending at `t1`, with the docking to come.
+    Replan { t1: f64, dock: Option<DockPlan> },
 }
 
 impl Supervisor {
@@ -60,20 +69,10 @@ impl Supervisor {
         w
     }
 
-    fn plan_step(&self, est: &Estimate, t: f64, step: &Step) -> Result<Plan, String> {
-        let job = Job {
-            world: self.world_from(est),
-            t,
-            step: step.clone(),
-            index: self.step,
-        };
-        job.run(&self.sc.model, &self.sc.settings)
-    }
-
-    /// Runs the re-plans from now on on a worker thread under the normal scheduler (below
-    /// the chain's `SCHED_FIFO` stages) instead of inline: what the supervisor does is the
-    /// same either way (see `replan`), only a real-time tick no longer waits for a
-    /// re-plan. The process does this; in-process loops keep them inline.
+    /// Runs the plans of steps and the re-plans from now on on a worker thread under the
+    /// normal scheduler (below the chain's `SCHED_FIFO` stages) instead of inline: what the
+    /// supervisor does is the same either way (see `replan`), only a real-time tick no
+    /// longer waits for a plan. The process does this; in-process loops keep them inline.
     pub fn replan_on_worker(&mut self) -> std::io::Result<()> {
         self.replanner = Replanner::worker(self.sc.model.clone(), self.sc.settings.clone())?;
         Ok(())
@@ -81,8 +80,8 @@ impl Supervisor {
 
     /// The work of this cycle that can wait until its command is out: a propulsion's
     /// re-plan (about 1 ms, every `replan_period_s`) starts here, off the latency path,
-    /// inline or on the worker; the first cycle at or past `replan_lead_s` after it
-    /// adopts its plan. Call it after publishing the command of [`Supervisor::update`].
+    /// inline or on the worker; the first cycle at or past `plan_lead_s` after it adopts
+    /// its plan. Call it after publishing the command of [`Supervisor::update`].
     pub fn after_command(&mut self) {
         if let Some((t, est, t1, dock)) = self.deferred.take() {
             if matches!(self.phase, Phase::Propel { .. }) {
@@ -91,8 +90,16 @@ impl Supervisor {
         }
     }
 
+    /// Gives a plan to the replanner; its number.
+    fn give(&mut self, job: Job) -> u64 {
+        self.jobs += 1;
+        self.replanner
+            .give(self.jobs, job, &self.sc.model, &self.sc.settings);
+        self.jobs
+    }
+
     /// Starts re-planning the rest of the propulsion (to end at `t1`) from the estimate;
-    /// a re-plan not yet adopted is given up.
+    /// a plan not yet adopted is given up.
     fn start_replan(&mut self, t: f64, est: &Estimate, t1: f64, dock: Option<DockPlan>) {
         let mut step = self.steps()[self.step].clone();
         match &mut step {
@@ -102,28 +109,28 @@ impl Supervisor {
             _ => {}
         }
         self.replans += 1;
-        let job = Job {
+        let id = self.give(Job {
             world: self.world_from(est),
             t,
             step,
             index: self.step,
-        };
-        self.replanner
-            .give(self.replans, job, &self.sc.model, &self.sc.settings);
+        });
         self.pending = Some(Pending {
-            id: self.replans,
-            due: t + self.cfg.replan_lead_s,
+            id,
+            t,
+            due: t + self.cfg.plan_lead_s,
             step: self.step,
-            t1,
-            dock,
+            kind: Kind::Replan { t1, dock },
         });
     }
 
-    /// At the start of the cycle of `t`: adopts the re-plan whose lead has passed (its
-    /// plan is tracked from this cycle on), waiting for it if it is still running; keeps
-    /// the plan when the re-plan failed. A re-plan of a propulsion that has ended or moved
+    /// At the start of the cycle of `t`: adopts the plan whose lead has passed, waiting
+    /// for it if it is still running. A step's plan starts the step's first phase, its
+    /// times moved on by the time since it started (the step waited for it, as after a
+    /// hold); a failed one fails the run. A re-plan is tracked from this cycle on; a failed
+    /// one keeps the plan. A plan for a step or a propulsion that has ended or moved
     /// meanwhile (a hold) is dropped.
-    pub(super) fn adopt_replan(&mut self, t: f64, est: &Estimate) {
+    pub(super) fn adopt_plan(&mut self, t: f64, est: &Estimate) {
         // Within a microsecond: `t` and `due` are sums of a tick period in floating point.
         if !self.pending.as_ref().is_some_and(|p| t + 1e-6 >= p.due) {
             return;
@@ -132,25 +139,45 @@ impl Supervisor {
             return;
         };
         let result = self.replanner.take(p.id);
-        let current =
-            self.step == p.step && matches!(self.phase, Phase::Propel { t1, .. } if t1 == p.t1);
-        if !current {
+        if self.step != p.step {
             return;
         }
-        match result {
-            Ok(plan) => {
-                if let (Some(d), Phase::Propel { dock, .. }) = (&p.dock, &mut self.phase) {
-                    let mut d = d.clone();
-                    d.after = plan.end.clone();
-                    *dock = Some(d);
+        match p.kind {
+            Kind::Start if matches!(self.phase, Phase::Planning) => match result {
+                Ok(mut plan) => {
+                    let waited = t - p.t;
+                    if waited != 0.0 {
+                        for s in plan.segments.iter_mut() {
+                            s.t0 += waited;
+                            s.t1 += waited;
+                        }
+                    }
+                    self.plan_from = Some(p.t);
+                    self.begin_step(t, est, plan);
                 }
-                self.plan = Some(plan);
+                Err(e) => self.fail(t, est, e),
+            },
+            Kind::Replan { t1, dock } if matches!(self.phase, Phase::Propel { t1: now, .. } if now == t1) => {
+                match result {
+                    Ok(plan) => {
+                        if let (Some(d), Phase::Propel { dock: now, .. }) = (dock, &mut self.phase)
+                        {
+                            let mut d = d;
+                            d.after = plan.end.clone();
+                            *now = Some(d);
+                        }
+                        self.plan = Some(plan);
+                        self.plan_from = Some(p.t);
+                    }
+                    Err(e) => self.note(t, est, format!("re-plan failed, keeping the plan: {e}")),
+                }
             }
-            Err(e) => self.note(t, est, format!("re-plan failed, keeping the plan: {e}")),
+            Kind::Start | Kind::Replan { .. } => {}
         }
     }
 
-    /// Plans the current step from the estimate and enters its first phase.
+    /// Starts the current step: its plan from the estimate (see [`Supervisor::adopt_plan`]),
+    /// or its wait.
     pub(super) fn start_step(&mut self, t: f64, est: &Estimate) {
         let step = self.steps()[self.step].clone();
         self.note(t, est, "start");
@@ -165,11 +192,47 @@ impl Supervisor {
         );
         set_msg(&mut self.status.msg, &msg);
         match &step {
+            Step::S { .. } | Step::P { .. } | Step::PDK { .. } | Step::PDR { .. } => {
+                let id = self.give(Job {
+                    world: self.world_from(est),
+                    t,
+                    step,
+                    index: self.step,
+                });
+                self.pending = Some(Pending {
+                    id,
+                    t,
+                    due: t + self.cfg.plan_lead_s,
+                    step: self.step,
+                    kind: Kind::Start,
+                });
+                self.phase = Phase::Planning;
+                if self.cfg.plan_lead_s == 0.0 {
+                    // No lead: the step starts on this cycle, as it did inline.
+                    self.adopt_plan(t, est);
+                }
+            }
+            Step::Wait { duration } => {
+                self.phase = Phase::Wait {
+                    until: t + duration,
+                }
+            }
+            Step::D { .. } | Step::K {} | Step::R {} => self.fail(
+                t,
+                est,
+                format!(
+                    "{} steps are planned offline only; use PDK/PDR closed loop",
+                    step.name()
+                ),
+            ),
+        }
+    }
+
+    /// Enters the first phase of the current step with its plan.
+    fn begin_step(&mut self, t: f64, est: &Estimate, plan: Plan) {
+        let step = self.steps()[self.step].clone();
+        match &step {
             Step::S { join, .. } => {
-                let plan = match self.plan_step(est, t, &step) {
-                    Ok(p) => p,
-                    Err(e) => return self.fail(t, est, e),
-                };
                 let (t0, t1) = plan
                     .segments
                     .iter()
@@ -188,30 +251,11 @@ impl Supervisor {
                 self.plan = Some(plan);
                 self.phase = Phase::SelfMotion { t0, t1, join };
             }
-            Step::P { .. } | Step::PDK { .. } | Step::PDR { .. } => {
-                self.start_propulsion(t, est, &step)
-            }
-            Step::Wait { duration } => {
-                self.phase = Phase::Wait {
-                    until: t + duration,
-                }
-            }
-            Step::D { .. } | Step::K {} | Step::R {} => self.fail(
-                t,
-                est,
-                format!(
-                    "{} steps are planned offline only; use PDK/PDR closed loop",
-                    step.name()
-                ),
-            ),
+            _ => self.begin_propulsion(t, est, &step, plan),
         }
     }
 
-    fn start_propulsion(&mut self, t: f64, est: &Estimate, step: &Step) {
-        let plan = match self.plan_step(est, t, step) {
-            Ok(p) => p,
-            Err(e) => return self.fail(t, est, e),
-        };
+    fn begin_propulsion(&mut self, t: f64, est: &Estimate, step: &Step, plan: Plan) {
         let Some(seg) = plan
             .segments
             .iter()

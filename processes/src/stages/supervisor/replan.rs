@@ -1,15 +1,16 @@
-//! Where a propulsion's re-plan runs: inline (in [`Supervisor::after_command`], once the
-//! command is out) or on a worker thread under the normal scheduler, below every
-//! `SCHED_FIFO` stage of the chain, so that a re-plan (about a millisecond, up to several
-//! on a loaded host) never delays a tick.
+//! Where the supervisor's plans run (a step's plan at its start, a propulsion's re-plans):
+//! inline (a step's in its first cycle, a re-plan in [`Supervisor::after_command`], once
+//! the command is out) or on a worker thread under the normal scheduler, below every
+//! `SCHED_FIFO` stage of the chain, so that a plan (one to four milliseconds) never
+//! delays a tick.
 //!
-//! Either way a re-plan asked for at `t` is adopted by the first cycle at or past
-//! `t + replan_lead_s` (the next cycle when the lead is 0): that cycle takes its result,
-//! waiting for it if the worker has not finished. What the supervisor does therefore
-//! depends on the estimates only, never on how fast the worker ran, and a lockstep run
-//! gives the same records with either; in real time the worker has the lead to finish
-//! before the cycle that needs it (a cycle that must wait for it is late, as every cycle
-//! after an inline re-plan was).
+//! Either way a plan started from the estimate of `t` is used by the first cycle at or
+//! past `t + plan_lead_s` (a re-plan: the next cycle when the lead is 0; a step's plan:
+//! its own first cycle): that cycle takes its result, waiting for it if the worker has
+//! not finished. What the supervisor does therefore depends on the estimates only, never
+//! on how fast the worker ran, and a lockstep run gives the same records with either; in
+//! real time the worker has the lead to finish before the cycle that needs it (a cycle
+//! that must wait for it is late, as the cycle of an inline plan was).
 //!
 //! [`Supervisor::after_command`]: super::Supervisor::after_command
 
