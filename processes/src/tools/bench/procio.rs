@@ -180,7 +180,8 @@ mod tests {
             .expect("/bin/sh");
         let t0 = Instant::now();
         let mut found = rig_processes(&rig);
-        while found.is_empty() && t0.elapsed() < Duration::from_secs(2) {
+        // Until sh is seen: its child is also `sh` between its fork and its exec of sleep.
+        while found.get("sh") != Some(&child.id()) && t0.elapsed() < Duration::from_secs(2) {
             std::thread::sleep(Duration::from_millis(10));
             found = rig_processes(&rig);
         }
