@@ -4,8 +4,10 @@
 //! frames that came (the switches), publishes its status (first: the estimator applies
 //! announced events on the next tick), its command, its membership (what a restarted
 //! estimator starts from), then lets the supervisor start its re-plan off the latency
-//! path (on a worker thread below the chain's priority), and publishes its step log (`float/sup/log`: the recorder's `events.csv`). On SIGTERM its
-//! last command ends the stream (hold, `end = 1`): the actuator goes safe at once.
+//! path, and publishes its step log (`float/sup/log`: the recorder's `events.csv`). Its
+//! plans (a step's, the re-plans) run on a worker thread below the chain's priority,
+//! each used `plan_lead_s` after its estimate. On SIGTERM its last command ends the
+//! stream (hold, `end = 1`): the actuator goes safe at once.
 
 use std::process::ExitCode;
 

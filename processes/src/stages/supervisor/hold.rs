@@ -119,7 +119,8 @@ impl Supervisor {
                 *t1 += held;
                 *next_replan = t;
             }
-            // A step waiting for its plan: the plan's times move on by all it waited.
+            // A step waiting for its plan: the plan's times move on by all it waited
+            // (held or not) when it is used, on a cycle after this resume.
             Phase::Start | Phase::Planning | Phase::Done | Phase::Failed(_) => {}
         }
         if let Phase::Propel { t1, dock, .. } = self.phase.clone() {
@@ -137,6 +138,7 @@ mod tests {
     use float_shared::wire::{EncoderFrame, Estimate, Stamp};
     use float_shared::world::World;
 
+    use super::super::phase::Phase;
     use super::Supervisor;
 
     fn scenario() -> Scenario {
@@ -230,6 +232,41 @@ mod tests {
                 .any(|e| e == "resume after 2.00 s without estimates (200 ticks)"),
             "{log:?}"
         );
+    }
+
+    /// The self motion's start after a step waited for its plan through a gap or a hold
+    /// of `missing` (ticks 3 to 30) that ends past its lead (0.05 s): the wait is counted
+    /// once, the motion starts at the first cycle after it (0.31 s), from where it was.
+    fn plan_waited_through(hold: bool) {
+        let sc = scenario();
+        let mut sup = Supervisor::new(&sc, &SupervisorConfig::default(), 0.3);
+        let enc = EncoderFrame::default();
+        let q0 = World::initial(&sc).robot.q;
+        for tick in (0..3u64).chain(if hold { 3..31 } else { 31..31 }) {
+            let sigma = if tick >= 3 { 0.05 } else { 1e-4 };
+            let c = sup.update(&estimate(&sc, tick, sigma, 1e-4), &enc);
+            // Waiting for its plan: no thrust, the joints held where they are.
+            assert!(c.nozzle_n.iter().all(|&n| n == 0.0), "tick {tick}");
+            assert_eq!((c.q_set, c.qd_ff), (q0, [0.0; 6]), "tick {tick}");
+            assert!(matches!(sup.phase, Phase::Planning), "tick {tick}");
+        }
+        let c = sup.update(&estimate(&sc, 31, 1e-4, 1e-4), &enc);
+        assert_eq!(sup.plan_from(), Some(0.0));
+        match sup.phase {
+            Phase::SelfMotion { t0, .. } => assert!((t0 - 0.31).abs() < 1e-9, "starts at {t0}"),
+            ref p => panic!("{p:?}"),
+        }
+        assert_eq!(c.q_set, q0, "the motion starts where the joints are");
+    }
+
+    #[test]
+    fn a_gap_while_a_step_waits_for_its_plan_is_counted_once() {
+        plan_waited_through(false);
+    }
+
+    #[test]
+    fn a_hold_while_a_step_waits_for_its_plan_is_counted_once() {
+        plan_waited_through(true);
     }
 
     #[test]

@@ -22,7 +22,8 @@
 //! (planning a step from the estimate, and the re-plans of a propulsion), `replan` (where
 //! the plans run: inline or on the worker), `docked` (the
 //! docked table's rates measured and corrected), `settle` (the fits it relies on: the
-//! joints' rates, the table's twist), `tracking` (feedforward plus PD on the plan, allocated to the nozzles), `hold` (holding on a bad
+//! joints' rates, the table's twist), `tracking` (feedforward plus PD on the plan,
+//! allocated to the nozzles), `hold` (holding on a bad
 //! or missing estimate, and resuming the step after it), `events` (the log lines, the
 //! announced events and the membership).
 
@@ -82,7 +83,7 @@ pub struct Supervisor {
     /// A re-plan asked for in this cycle, started by [`Supervisor::after_command`] once
     /// the command is out: `(t, estimate, t1, dock)`.
     deferred: Option<(f64, Estimate, f64, Option<DockPlan>)>,
-    /// Where the re-plans run.
+    /// Where the plans run (a step's, and the re-plans).
     replanner: Replanner,
     /// The plan started and not yet adopted.
     pending: Option<Pending>,
@@ -342,7 +343,6 @@ impl Supervisor {
         let t = est.stamp.tick_ns as f64 * 1e-9;
         let tick = est.stamp.tick;
         self.nozzles = [0.0; 8];
-        self.adopt_plan(t, est);
         self.hold_or_resume(t, tick, est);
         if !self.holding {
             // The docked fits take only estimates good enough to act on.

@@ -117,6 +117,9 @@ impl Supervisor {
     /// propulsion, docking, pickup, release, wait), each arm short; split by phase the
     /// transitions would no longer be seen side by side.
     pub(super) fn advance(&mut self, t: f64, tick: u64, est: &Estimate, enc: &EncoderFrame) {
+        // A plan whose lead has passed, on a cycle that acts (after any resume: the wait
+        // it moves a step's plan on by is then counted once).
+        self.adopt_plan(t, est);
         let phase = self.phase.clone();
         match phase {
             Phase::Done | Phase::Failed(_) => {}

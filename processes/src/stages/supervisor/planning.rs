@@ -124,8 +124,8 @@ impl Supervisor {
         });
     }
 
-    /// At the start of the cycle of `t`: adopts the plan whose lead has passed, waiting
-    /// for it if it is still running. A step's plan starts the step's first phase, its
+    /// On a cycle of `t` that acts (not holding, after any resume): adopts the plan whose
+    /// lead has passed, waiting for it if it is still running. A step's plan starts the step's first phase, its
     /// times moved on by the time since it started (the step waited for it, as after a
     /// hold); a failed one fails the run. A re-plan is tracked from this cycle on; a failed
     /// one keeps the plan. A plan for a step or a propulsion that has ended or moved

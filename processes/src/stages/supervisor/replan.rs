@@ -22,7 +22,8 @@ use float_shared::plan::{self, Plan};
 use float_shared::scenario::{Settings, Step};
 use float_shared::world::World;
 
-/// One re-plan: the step (its duration cut to what remains) planned from `world` at `t`.
+/// One plan: the step (for a re-plan, its duration cut to what remains) planned from
+/// `world` at `t`.
 #[derive(Debug, Clone)]
 pub(super) struct Job {
     /// The world the estimate of `t` describes.
@@ -36,25 +37,31 @@ pub(super) struct Job {
 }
 
 impl Job {
-    /// Plans the job with the FLOAT core.
+    /// Plans the job with the FLOAT core. A panic of the planner is an error too, inline
+    /// as on the worker, so that both go on the same way (a failed step, a kept plan).
     pub fn run(self, model: &Model, settings: &Settings) -> Result<Plan, String> {
-        plan::run_from(
-            model,
-            settings,
-            self.world,
-            self.t,
-            std::slice::from_ref(&self.step),
-            self.index,
-            &mut |_| {},
-        )
-        .map_err(|e| e.to_string())
+        let plan = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            plan::run_from(
+                model,
+                settings,
+                self.world,
+                self.t,
+                std::slice::from_ref(&self.step),
+                self.index,
+                &mut |_| {},
+            )
+        }));
+        match plan {
+            Ok(p) => p.map_err(|e| e.to_string()),
+            Err(_) => Err("the planner panicked (see stderr)".into()),
+        }
     }
 }
 
-/// A re-plan's result, with the number of the job it answers.
+/// A plan's result, with the number of the job it answers.
 type Done = (u64, Result<Plan, String>);
 
-/// Runs the re-plans (see the module's documentation).
+/// Runs the plans (see the module's documentation).
 pub(super) enum Replanner {
     /// On the supervisor's thread, when the job is given; its result is kept until taken.
     Inline(Option<Box<Done>>),
@@ -78,12 +85,18 @@ impl Replanner {
         let (jobs, rx) = mpsc::channel::<(u64, Job)>();
         let (tx, done) = mpsc::channel();
         let thread = std::thread::Builder::new()
-            .name("replan".into())
+            .name("plans".into())
             .spawn(move || {
                 if let Err(e) = float_shared::rig::sys::set_normal() {
-                    eprintln!("supervisor: re-plan worker keeps the process's priority: {e}");
+                    eprintln!("supervisor: the plan worker keeps the process's priority: {e}");
                 }
-                for (id, job) in rx {
+                while let Ok(mut next) = rx.recv() {
+                    // Only the newest job is waited for: the ones given up before it are
+                    // skipped (`take` drops what it does not wait for).
+                    while let Ok(newer) = rx.try_recv() {
+                        next = newer;
+                    }
+                    let (id, job) = next;
                     if tx.send((id, job.run(&model, &settings))).is_err() {
                         break;
                     }
@@ -121,7 +134,7 @@ impl Replanner {
                 match done.recv() {
                     Ok((i, r)) if i == id => return r,
                     Ok((i, _)) if i < id => continue,
-                    Ok(_) | Err(_) => return Err("the re-plan worker is gone".into()),
+                    Ok(_) | Err(_) => return Err("the plan worker is gone".into()),
                 }
             },
         }
