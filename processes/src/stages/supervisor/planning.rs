@@ -37,7 +37,10 @@ pub(super) enum Kind {
     /// The plan of the step starting (the step waits in `Phase::Planning`).
     Start,
     /// A re-plan of the propulsion ending at `t1`, with the docking to come.
-    Replan { t1: f64, dock: Option<DockPlan> },
+    Replan {
+        t1: f64,
+        dock: Option<Box<DockPlan>>,
+    },
 }
 
 impl Supervisor {
@@ -120,7 +123,10 @@ impl Supervisor {
             t,
             due: t + self.cfg.plan_lead_s,
             step: self.step,
-            kind: Kind::Replan { t1, dock },
+            kind: Kind::Replan {
+                t1,
+                dock: dock.map(Box::new),
+            },
         });
     }
 
@@ -162,7 +168,7 @@ impl Supervisor {
                     Ok(plan) => {
                         if let (Some(d), Phase::Propel { dock: now, .. }) = (dock, &mut self.phase)
                         {
-                            let mut d = d;
+                            let mut d = *d;
                             d.after = plan.end.clone();
                             *now = Some(d);
                         }
