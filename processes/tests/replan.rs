@@ -49,7 +49,7 @@ fn run(lead_s: f64, worker: bool) -> Run {
         chain: Chain::new(&sc, &rig).expect("chain"),
     };
     if worker {
-        lp.chain.sup.replan_on_worker().expect("worker thread");
+        lp.chain.sup.plan_on_worker().expect("worker thread");
     }
     let (mut outs, mut plan_from) = (Vec::new(), Vec::new());
     for _ in 0..TICKS {

@@ -25,7 +25,7 @@ fn main() -> ExitCode {
         let membership = p.node.publisher(&topics::MEMBERSHIP)?;
         let log = p.node.publisher(&topics::STEP_LOG)?;
         let mut sup = Supervisor::new(&p.scenario, &p.rig.supervisor, p.rig.hardware.prismatic_s);
-        sup.replan_on_worker()?;
+        sup.plan_on_worker()?;
         status.send(sup.status())?;
         p.set_health(HealthState::Ready, "waiting for estimates")?;
         let (mut switches, mut reported_end) = (Vec::new(), false);

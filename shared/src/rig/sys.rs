@@ -276,22 +276,30 @@ pub fn pin_to_cpu(cpu: usize) -> Result<(), SysError> {
 /// Puts the calling thread under `SCHED_FIFO` at `priority` (1-99); threads it starts
 /// later inherit it.
 pub fn set_fifo(priority: u8) -> Result<(), SysError> {
-    let param = libc::sched_param {
-        sched_priority: libc::c_int::from(priority),
-    };
-    // SAFETY: sched_setscheduler reads the valid parameter it is given.
-    let r = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
-    check(r, || format!("SCHED_FIFO at priority {priority}"))
+    set_scheduler(libc::SCHED_FIFO, priority, || {
+        format!("SCHED_FIFO at priority {priority}")
+    })
 }
 
 /// Puts the calling thread under the normal time-sharing policy (`SCHED_OTHER`), below
 /// every `SCHED_FIFO` thread: for work of a real-time process that must not delay its
 /// tick.
 pub fn set_normal() -> Result<(), SysError> {
-    let param = libc::sched_param { sched_priority: 0 };
+    set_scheduler(libc::SCHED_OTHER, 0, || "SCHED_OTHER".into())
+}
+
+/// The calling thread's scheduling policy and priority (`sched_setscheduler`).
+fn set_scheduler(
+    policy: libc::c_int,
+    priority: u8,
+    what: impl FnOnce() -> String,
+) -> Result<(), SysError> {
+    let param = libc::sched_param {
+        sched_priority: libc::c_int::from(priority),
+    };
     // SAFETY: sched_setscheduler reads the valid parameter it is given.
-    let r = unsafe { libc::sched_setscheduler(0, libc::SCHED_OTHER, &param) };
-    check(r, || "SCHED_OTHER".into())
+    let r = unsafe { libc::sched_setscheduler(0, policy, &param) };
+    check(r, what)
 }
 
 /// Locks the process's current and future memory in RAM (`mlockall`).

@@ -4,8 +4,9 @@
 //! at its start; propulsions are re-planned every `replan_period_s` while more than
 //! `replan_until_s` remains, so the docking pose follows the estimated drift of the
 //! target table. The process runs these plans on a worker thread, each used
-//! `plan_lead_s` after its estimate whatever the worker's speed (`replan`). The plan is tracked with feedforward (the cubic's acceleration) plus PD
-//! feedback on the estimated `X_RS`, allocated to the nozzles; self motions send the
+//! `plan_lead_s` after its estimate whatever the worker's speed (`replan`). The plan is
+//! tracked with feedforward (the cubic's acceleration) plus PD feedback on the estimated
+//! `X_RS`, allocated to the nozzles; self motions send the
 //! joint path as setpoints. Docking is done by lowering the prismatic joint at the
 //! planned docking time: the plant's latch captures when the gripper (or held part) is
 //! within its tolerance; docked, the swing is damped, and the pickup or release waits past
@@ -20,8 +21,8 @@
 //! accessors, and the cycle ([`Supervisor::step`], [`Supervisor::update`]); the rest is
 //! split by concern: `phase` (the phases of a step and what ends each), `planning`
 //! (planning a step from the estimate, and the re-plans of a propulsion), `replan` (where
-//! the plans run: inline or on the worker), `docked` (the
-//! docked table's rates measured and corrected), `settle` (the fits it relies on: the
+//! the plans run: inline or on the worker), `docked` (the docked table's rates measured
+//! and corrected), `settle` (the fits it relies on: the
 //! joints' rates, the table's twist), `tracking` (feedforward plus PD on the plan,
 //! allocated to the nozzles), `hold` (holding on a bad
 //! or missing estimate, and resuming the step after it), `events` (the log lines, the

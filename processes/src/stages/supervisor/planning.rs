@@ -76,7 +76,7 @@ impl Supervisor {
     /// normal scheduler (below the chain's `SCHED_FIFO` stages) instead of inline: what the
     /// supervisor does is the same either way (see `replan`), only a real-time tick no
     /// longer waits for a plan. The process does this; in-process loops keep them inline.
-    pub fn replan_on_worker(&mut self) -> std::io::Result<()> {
+    pub fn plan_on_worker(&mut self) -> std::io::Result<()> {
         self.replanner = Replanner::worker(self.sc.model.clone(), self.sc.settings.clone())?;
         Ok(())
     }
@@ -93,12 +93,25 @@ impl Supervisor {
         }
     }
 
-    /// Gives a plan to the replanner; its number.
-    fn give(&mut self, job: Job) -> u64 {
+    /// Starts planning `step` from the estimate of `t` (inline or on the worker), to be
+    /// used `plan_lead_s` later for `kind`; a plan not yet used is given up.
+    fn start_plan(&mut self, t: f64, est: &Estimate, step: Step, kind: Kind) {
         self.jobs += 1;
+        let job = Job {
+            world: self.world_from(est),
+            t,
+            step,
+            index: self.step,
+        };
         self.replanner
             .give(self.jobs, job, &self.sc.model, &self.sc.settings);
-        self.jobs
+        self.pending = Some(Pending {
+            id: self.jobs,
+            t,
+            due: t + self.cfg.plan_lead_s,
+            step: self.step,
+            kind,
+        });
     }
 
     /// Starts re-planning the rest of the propulsion (to end at `t1`) from the estimate;
@@ -112,28 +125,14 @@ impl Supervisor {
             _ => {}
         }
         self.replans += 1;
-        let id = self.give(Job {
-            world: self.world_from(est),
-            t,
-            step,
-            index: self.step,
-        });
-        self.pending = Some(Pending {
-            id,
-            t,
-            due: t + self.cfg.plan_lead_s,
-            step: self.step,
-            kind: Kind::Replan {
-                t1,
-                dock: dock.map(Box::new),
-            },
-        });
+        let dock = dock.map(Box::new);
+        self.start_plan(t, est, step, Kind::Replan { t1, dock });
     }
 
     /// On a cycle of `t` that acts (not holding, after any resume): adopts the plan whose
-    /// lead has passed, waiting for it if it is still running. A step's plan starts the step's first phase, its
-    /// times moved on by the time since it started (the step waited for it, as after a
-    /// hold); a failed one fails the run. A re-plan is tracked from this cycle on; a failed
+    /// lead has passed, waiting for it if it is still running. A step's plan starts the
+    /// step's first phase, its times moved on by the time since it started (the step
+    /// waited for it, as after a hold); a failed one fails the run. A re-plan is tracked from this cycle on; a failed
     /// one keeps the plan. A plan for a step or a propulsion that has ended or moved
     /// meanwhile (a hold) is dropped.
     pub(super) fn adopt_plan(&mut self, t: f64, est: &Estimate) {
@@ -152,11 +151,9 @@ impl Supervisor {
             Kind::Start if matches!(self.phase, Phase::Planning) => match result {
                 Ok(mut plan) => {
                     let waited = t - p.t;
-                    if waited != 0.0 {
-                        for s in plan.segments.iter_mut() {
-                            s.t0 += waited;
-                            s.t1 += waited;
-                        }
+                    for s in plan.segments.iter_mut() {
+                        s.t0 += waited;
+                        s.t1 += waited;
                     }
                     self.plan_from = Some(p.t);
                     self.begin_step(t, est, plan);
@@ -199,19 +196,7 @@ impl Supervisor {
         set_msg(&mut self.status.msg, &msg);
         match &step {
             Step::S { .. } | Step::P { .. } | Step::PDK { .. } | Step::PDR { .. } => {
-                let id = self.give(Job {
-                    world: self.world_from(est),
-                    t,
-                    step,
-                    index: self.step,
-                });
-                self.pending = Some(Pending {
-                    id,
-                    t,
-                    due: t + self.cfg.plan_lead_s,
-                    step: self.step,
-                    kind: Kind::Start,
-                });
+                self.start_plan(t, est, step, Kind::Start);
                 self.phase = Phase::Planning;
                 if self.cfg.plan_lead_s == 0.0 {
                     // No lead: the step starts on this cycle, as it did inline.

@@ -28,7 +28,7 @@ use float_shared::world::World;
 pub(super) struct Job {
     /// The world the estimate of `t` describes.
     pub world: World,
-    /// When the re-plan starts (s).
+    /// The time of that estimate, where the plan starts (s).
     pub t: f64,
     /// The step, with the time it has left.
     pub step: Step,
@@ -128,7 +128,7 @@ impl Replanner {
         match self {
             Self::Inline(kept) => match kept.take().map(|d| *d) {
                 Some((i, r)) if i == id => r,
-                _ => Err(format!("re-plan {id} was not run")),
+                _ => Err(format!("plan {id} was not run")),
             },
             Self::Worker { done, .. } => loop {
                 match done.recv() {
